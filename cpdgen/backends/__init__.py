@@ -1,0 +1,76 @@
+"""Render backends behind one interface, loaded lazily so that ``import cpdgen`` never imports a renderer.
+
+A backend turns a :class:`~cpdgen.frame.FrameSpec` into a :class:`~cpdgen.frame.RenderResult`. Backends are
+registered by name with the module that implements them and the extra that installs them; a backend whose
+renderer is missing raises :class:`BackendUnavailable` with the command that fixes it (as trimesh's engine
+registry does), and :func:`available_backends` lists those that import.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
+
+if TYPE_CHECKING:
+    from ..assets import AssetMeta
+    from ..config import RenderConfig
+    from ..frame import FrameSpec, RenderResult
+    from ..scenes import SceneMeta
+
+__all__ = ["BACKENDS", "Backend", "BackendUnavailable", "available_backends", "create_backend"]
+
+
+class BackendUnavailable(RuntimeError):
+    """A backend's renderer is not installed (or cannot start); the message says what to install."""
+
+
+@runtime_checkable
+class Backend(Protocol):
+    """What every backend implements."""
+
+    name: str
+
+    def render(self, spec: FrameSpec) -> RenderResult:
+        """Render one frame. The scene is built on the first call and only moved afterwards."""
+        ...
+
+    def close(self) -> None:
+        """Free the renderer's resources."""
+        ...
+
+
+#: name -> (module, class name, python module the backend needs, install hint)
+BACKENDS: dict[str, tuple[str, str, str, str]] = {
+    "blender": ("cpdgen.backends.blender", "BlenderBackend", "bpy", "pip install 'cpdgen[blender]'  (bpy==5.0.1)"),
+    "mitsuba": ("cpdgen.backends.mitsuba", "MitsubaBackend", "mitsuba", "pip install 'cpdgen[mitsuba]'  (mitsuba==3.9.1)"),
+}
+
+
+def available_backends() -> list[str]:
+    """Names of the backends whose renderer module can be imported here (checked without importing it)."""
+    return [
+        name
+        for name, (mod, _, dep, _) in BACKENDS.items()
+        if importlib.util.find_spec(dep) is not None and importlib.util.find_spec(mod) is not None
+    ]
+
+
+def create_backend(name: str, render: RenderConfig, asset: AssetMeta, scene: SceneMeta, **kwargs: Any) -> Backend:
+    """Instantiate backend ``name`` for one target asset and scene.
+
+    Raises:
+        BackendUnavailable: unknown name, or its renderer is not installed (the message says what to install).
+    """
+    if name not in BACKENDS:
+        raise BackendUnavailable(f"unknown backend {name!r}; expected one of: {', '.join(BACKENDS)}")
+    mod_name, cls_name, dep, hint = BACKENDS[name]
+    if importlib.util.find_spec(dep) is None:
+        raise BackendUnavailable(f"the {name!r} backend needs the Python module {dep!r}, which is not installed: {hint}")
+    try:
+        mod = importlib.import_module(mod_name)
+    except ModuleNotFoundError as exc:
+        if exc.name == mod_name:
+            raise BackendUnavailable(f"the {name!r} backend is not part of this cpdgen build") from exc
+        raise BackendUnavailable(f"the {name!r} backend failed to import ({exc}): {hint}") from exc
+    return getattr(mod, cls_name)(render=render, asset=asset, scene=scene, **kwargs)

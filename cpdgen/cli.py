@@ -1,0 +1,138 @@
+"""The ``cpdgen`` command line.
+
+Exit status: 0 success, 1 failure at run time, 2 bad input (config, arguments), with nothing written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+from . import __version__
+from .schema import ConfigError
+
+EXIT_OK, EXIT_FAIL, EXIT_USAGE = 0, 1, 2
+
+
+def _add_config_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("config", help="mission config (YAML), e.g. configs/demo.yaml")
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a config field, e.g. --set dataset.frames=500 (value parsed as YAML; repeatable)",
+    )
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="cpdgen",
+        description="Photorealistic synthetic datasets for monocular spacecraft pose estimation (CPD method).",
+    )
+    parser.add_argument("--version", action="version", version=f"cpdgen {__version__}")
+    parser.add_argument("-v", "--verbose", action="count", default=0, help="more logging (-vv for debug)")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+
+    p = sub.add_parser(
+        "sample",
+        help="sample poses and write the complete label set (no images)",
+        description="Sample every frame of a dataset (poses, sun, Earth, panel angles) and write the labels in the "
+        "configured layout exactly as a render would, minus the images.",
+    )
+    _add_config_args(p)
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--layout", choices=("speedplus", "speed"), help="override output.layout")
+    p.add_argument("--frames", metavar="A:B", help="only frames A..B-1 (0-based)")
+    p.add_argument("--force", action="store_true", help="overwrite labels made from another config")
+
+    p = sub.add_parser("schema", help="print the config schema reference (Markdown)")
+    p.add_argument("--out", help="write to this file instead of standard output")
+
+    p = sub.add_parser("check-config", help="validate a config and print its resolved form")
+    _add_config_args(p)
+    return parser
+
+
+def _configure_logging(verbosity: int) -> None:
+    level = logging.WARNING if verbosity == 0 else logging.INFO if verbosity == 1 else logging.DEBUG
+    logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
+
+
+def _cmd_sample(args: argparse.Namespace) -> int:
+    from .config import load_config
+    from .dataset import parse_frame_range, sample_dataset
+
+    overrides = list(args.overrides)
+    if args.layout:
+        overrides.append(f"output.layout={args.layout}")
+    cfg = load_config(args.config, overrides)
+    frames = parse_frame_range(args.frames, cfg.dataset.frames) if args.frames else None
+    t0 = time.perf_counter()
+    layout = sample_dataset(cfg, args.out, frames=frames, force=args.force)
+    n = len(frames) if frames is not None else cfg.dataset.frames
+    dt = time.perf_counter() - t0
+    print(f"sampled {n} frames in {dt:.2f} s -> {layout.root} ({cfg.output.layout} layout)")
+    print(f"  labels: {', '.join(str(layout.split_json(s).relative_to(layout.root)) for s in cfg.dataset.split_sizes())}")
+    print(f"  metadata: {layout.metadata.relative_to(layout.root)}  camera: camera.json  keypoints: models/")
+    return EXIT_OK
+
+
+def _cmd_schema(args: argparse.Namespace) -> int:
+    from .config import schema_reference
+
+    text = schema_reference()
+    if args.out:
+        Path(args.out).write_text(text, encoding="utf-8")
+    else:
+        sys.stdout.write(text)
+    return EXIT_OK
+
+
+def _cmd_check_config(args: argparse.Namespace) -> int:
+    import yaml
+
+    from .config import config_hash, load_config
+    from .dataset import DatasetPlan
+
+    cfg = load_config(args.config, args.overrides)
+    plan = DatasetPlan.from_config(cfg)
+    sys.stdout.write(yaml.safe_dump(cfg.to_dict(), sort_keys=False))
+    fov = plan.camera.fov_deg()
+    print(f"# ok: config hash {config_hash(cfg)}; camera {plan.camera.width}x{plan.camera.height}, "
+          f"fov {fov[0]:.2f} x {fov[1]:.2f} deg; asset {plan.asset.name} ({len(plan.asset.keypoints)} keypoints)")
+    return EXIT_OK
+
+
+COMMANDS = {"sample": _cmd_sample, "schema": _cmd_schema, "check-config": _cmd_check_config}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    _configure_logging(args.verbose)
+    if not args.command:
+        parser.print_help()
+        return EXIT_USAGE
+    try:
+        return COMMANDS[args.command](args)
+    except ConfigError as exc:
+        print(f"cpdgen {args.command}: invalid input; nothing was written:", file=sys.stderr)
+        for src, key, msg in exc.errors:
+            print(f"  {src}: {key + ': ' if key else ''}{msg}", file=sys.stderr)
+        return EXIT_USAGE
+    except ValueError as exc:
+        print(f"cpdgen {args.command}: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("cpdgen: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,452 @@
+"""Mission configuration: YAML -> frozen, validated, versioned objects.
+
+The schema is the dataclasses below; ``docs/config_schema.md`` is generated from them
+(``cpdgen schema > docs/config_schema.md``). Load with :func:`load_config`; every unknown key, wrong type and
+out-of-range value is reported at once, each naming the file and the dotted key.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from .schema import ConfigError, build, fld, schema_markdown, to_plain
+
+__all__ = [
+    "SCHEMA_VERSION",
+    "CameraConfig",
+    "Config",
+    "ConfigError",
+    "apply_overrides",
+    "config_hash",
+    "load_config",
+    "parse_config",
+]
+
+#: Version of the mission-config schema this cpdgen reads.
+SCHEMA_VERSION = 1
+
+Range = tuple[float, float]
+
+
+def _range_check(name: str, r: Range, lo: float, hi: float) -> list[tuple[str, str]]:
+    if not (lo <= r[0] <= r[1] <= hi):
+        return [(name, f"got {list(r)}; expected [min, max] with {lo:g} <= min <= max <= {hi:g}")]
+    return []
+
+
+@dataclass(frozen=True)
+class DatasetConfig:
+    """Size, seed and split of the dataset."""
+
+    frames: int = fld(1000, ge=1, le=10_000_000, doc="Number of frames in the dataset.")
+    seed: int = fld(
+        0, ge=0, lt=2**63, doc="Dataset seed: with the frame index it determines every random draw of a frame."
+    )
+    splits: Mapping[str, float] = fld(
+        factory=lambda: {"train": 0.8, "validation": 0.2},
+        doc="Split name -> size (integers that sum to `frames`) or fraction (numbers that sum to 1). "
+        "Frames are assigned to splits by a seeded uniform random permutation.",
+    )
+
+    def check(self) -> list[tuple[str, str]]:
+        vals = list(self.splits.values())
+        if not vals:
+            return [("splits", "got an empty mapping; expected at least one split")]
+        errs = []
+        for name in self.splits:
+            if not name or any(c in name for c in "/\\. "):
+                errs.append((f"splits.{name}", "split names may not contain '/', '\\', '.' or spaces"))
+        all_int = all(isinstance(v, int) and not isinstance(v, bool) for v in vals)
+        if all_int:
+            if any(v < 0 for v in vals) or sum(vals) != self.frames:
+                errs.append(
+                    ("splits", f"got sizes {dict(self.splits)} summing to {sum(vals)}; expected non-negative "
+                     f"integers summing to dataset.frames = {self.frames}")
+                )
+        elif any(v < 0 or v > 1 for v in vals) or abs(sum(vals) - 1.0) > 1e-9:
+            errs.append(
+                ("splits", f"got fractions {dict(self.splits)} summing to {sum(vals):g}; expected numbers in "
+                 "[0, 1] summing to 1 (or integer sizes summing to dataset.frames)")
+            )
+        return errs
+
+    def split_sizes(self) -> dict[str, int]:
+        """Number of frames in each split (fractions are floored, the remainder goes to the largest split)."""
+        vals = dict(self.splits)
+        if all(isinstance(v, int) and not isinstance(v, bool) for v in vals.values()):
+            return {k: int(v) for k, v in vals.items()}
+        sizes = {k: int(math.floor(v * self.frames)) for k, v in vals.items()}
+        rest = self.frames - sum(sizes.values())
+        order = sorted(vals, key=lambda k: (-vals[k], list(vals).index(k)))
+        for i in range(rest):
+            sizes[order[i % len(order)]] += 1
+        return sizes
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    """Pinhole camera with optional Brown-Conrady distortion. A preset fills every field not given."""
+
+    preset: str = fld(
+        "speed",
+        choices=("speed", "speedplus", "custom"),
+        doc="`speed`: 1920x1200, 17.6 mm, 5.86 um, no distortion. `speedplus`: SPEED+'s calibrated K and "
+        "distortion. `custom`: give width, height, focal_length_mm and pixel_pitch_um.",
+    )
+    width: int | None = fld(None, ge=8, le=32768, units="px", doc="Image width (Nu).")
+    height: int | None = fld(None, ge=8, le=32768, units="px", doc="Image height (Nv).")
+    focal_length_mm: float | None = fld(None, gt=0, le=10_000, units="mm", doc="Focal length (both axes).")
+    fx_mm: float | None = fld(None, gt=0, le=10_000, units="mm", doc="Horizontal focal length, overrides.")
+    fy_mm: float | None = fld(None, gt=0, le=10_000, units="mm", doc="Vertical focal length, overrides.")
+    pixel_pitch_um: float | None = fld(None, gt=0, le=1000, units="um", doc="Pixel pitch (square pixels).")
+    cx: float | None = fld(None, units="px", doc="Principal point column (OpenCV convention); default width/2.")
+    cy: float | None = fld(None, units="px", doc="Principal point row (OpenCV convention); default height/2.")
+    dist_coeffs: tuple[float, ...] | None = fld(
+        None, length=5, doc="Brown-Conrady coefficients in OpenCV order [k1, k2, p1, p2, k3]; default zeros."
+    )
+
+    def check(self) -> list[tuple[str, str]]:
+        if self.preset == "custom":
+            missing = [k for k in ("width", "height", "pixel_pitch_um") if getattr(self, k) is None]
+            if self.focal_length_mm is None and (self.fx_mm is None or self.fy_mm is None):
+                missing.append("focal_length_mm")
+            if missing:
+                return [(m, "missing; required when preset is 'custom'") for m in missing]
+        return []
+
+
+@dataclass(frozen=True)
+class PanelConfig:
+    """How articulated parts (solar arrays) are posed."""
+
+    mode: str = fld(
+        "sun_tracking",
+        choices=("sun_tracking", "fixed", "random"),
+        doc="`sun_tracking`: the angle that points each panel's normal as close to the sun as its hinge "
+        "allows (Blender's locked-track); `fixed`: `fixed_angle_deg`; `random`: uniform in `random_range_deg`.",
+    )
+    fixed_angle_deg: float = fld(0.0, ge=-360, le=360, units="deg", doc="Hinge angle when mode is `fixed`.")
+    random_range_deg: Range = fld((-180.0, 180.0), units="deg", doc="Range of hinge angles when mode is `random`.")
+
+    def check(self) -> list[tuple[str, str]]:
+        return _range_check("random_range_deg", self.random_range_deg, -360, 360)
+
+
+@dataclass(frozen=True)
+class TargetConfig:
+    """The spacecraft: an asset in `assets/` (or a path to an asset.yaml) and how its parts move."""
+
+    asset: str = fld("cosmo", doc="Asset name in `assets/` (e.g. `cosmo`, `tango`) or a path to an `asset.yaml`.")
+    panels: PanelConfig = fld(factory=PanelConfig, doc="Articulated parts.")
+
+
+@dataclass(frozen=True)
+class DistanceConfig:
+    """Camera-target range |r|: a normal distribution truncated to [min_m, max_m] (CPD: N(36, 10) in [36, 70])."""
+
+    mean_m: float = fld(36.0, gt=0, units="m", doc="Mean of the untruncated normal.")
+    sigma_m: float = fld(10.0, gt=0, units="m", doc="Standard deviation of the untruncated normal.")
+    min_m: float = fld(36.0, gt=0, units="m", doc="Lower truncation bound.")
+    max_m: float = fld(70.0, gt=0, units="m", doc="Upper truncation bound.")
+
+    def check(self) -> list[tuple[str, str]]:
+        if not self.min_m < self.max_m:
+            return [("max_m", f"got {self.max_m:g}; expected a value greater than min_m = {self.min_m:g}")]
+        return []
+
+
+@dataclass(frozen=True)
+class OffsetConfig:
+    """Image-plane offset of the target: bivariate normal, truncated so that the target stays in frame."""
+
+    mean_frac: tuple[float, float] = fld(
+        (0.0, 0.0), ge=-0.5, le=0.5, doc="Mean offset of the body origin's image from the principal point, as "
+        "fractions of image width and height."
+    )
+    sigma_frac: tuple[float, float] = fld(
+        (0.15, 0.15), ge=0, le=2, doc="Standard deviation of the offset, fractions of image width and height."
+    )
+    correlation: float = fld(0.0, ge=-0.99, le=0.99, doc="Correlation of the x and y offsets (CPD: 0).")
+    constraint: str = fld(
+        "keypoints",
+        choices=("keypoints", "bounding_sphere", "none"),
+        doc="What must stay inside the frame: every keypoint (the labels trainers use) or the image of the "
+        "asset's bounding sphere (the whole mesh, conservative).",
+    )
+    margin_px: float = fld(8.0, ge=0, units="px", doc="Margin kept free at the image border.")
+    max_attempts: int = fld(200, ge=1, le=100_000, doc="Offset draws before the offset is shrunk towards the centre.")
+
+
+@dataclass(frozen=True)
+class AttitudeConfig:
+    """Target attitude."""
+
+    distribution: str = fld("uniform", choices=("uniform",), doc="`uniform`: Haar measure on SO(3).")
+
+
+@dataclass(frozen=True)
+class PoseConfig:
+    """Pose distribution (paper section II.B)."""
+
+    distance: DistanceConfig = fld(factory=DistanceConfig, doc="Range distribution.")
+    offset: OffsetConfig = fld(factory=OffsetConfig, doc="Image-plane offset distribution.")
+    attitude: AttitudeConfig = fld(factory=AttitudeConfig, doc="Attitude distribution.")
+
+
+@dataclass(frozen=True)
+class EclipseConfig:
+    """Earth-shadow test on the target."""
+
+    model: str = fld("cone", choices=("none", "cylinder", "cone"), doc="Shadow model: cylinder, or umbra cone.")
+    action: str = fld("reject", choices=("reject", "flag"), doc="Reject eclipsed sun draws, or keep and flag them.")
+
+
+@dataclass(frozen=True)
+class IlluminationConfig:
+    """The sun: colour, irradiance and the constraints on its direction."""
+
+    sun_target_camera_deg: Range = fld(
+        (0.0, 90.0), units="deg", doc="Allowed angle at the target between the sun and the camera directions."
+    )
+    sun_target_earth_deg: Range = fld(
+        (30.0, 180.0), units="deg", doc="Allowed angle at the target between the sun and the Earth-centre directions."
+    )
+    irradiance_w_m2: float = fld(1361.0, gt=0, units="W/m^2", doc="Solar irradiance at the target.")
+    temperature_k: float = fld(5778.0, ge=1000, le=40000, units="K", doc="Blackbody temperature of the sun.")
+    angular_diameter_deg: float = fld(0.53, ge=0, le=10, units="deg", doc="Apparent diameter of the sun.")
+    eclipse: EclipseConfig = fld(factory=EclipseConfig, doc="Earth-shadow test.")
+    max_attempts: int = fld(10_000, ge=1, le=1_000_000, doc="Sun draws per frame before the frame is an error.")
+
+    def check(self) -> list[tuple[str, str]]:
+        return _range_check("sun_target_camera_deg", self.sun_target_camera_deg, 0, 180) + _range_check(
+            "sun_target_earth_deg", self.sun_target_earth_deg, 0, 180
+        )
+
+
+@dataclass(frozen=True)
+class NadirConfig:
+    """Direction from the target to the Earth's centre, in the camera frame."""
+
+    mode: str = fld("uniform", choices=("uniform", "cone"), doc="`uniform` on the sphere or within a cone.")
+    axis: tuple[float, float, float] = fld((0.0, 1.0, 0.0), doc="Cone axis (camera frame; +y is image-down).")
+    half_angle_deg: float = fld(60.0, gt=0, le=180, units="deg", doc="Cone half angle.")
+
+    def check(self) -> list[tuple[str, str]]:
+        if sum(a * a for a in self.axis) < 1e-12:
+            return [("axis", f"got {list(self.axis)}; expected a non-zero vector")]
+        return []
+
+
+@dataclass(frozen=True)
+class EarthConfig:
+    """Orbit geometry: where the Earth is, and how it and its clouds are turned, for scenes with an Earth."""
+
+    altitude_km: float = fld(620.0, gt=0, le=400_000, units="km", doc="Target altitude (COSMO-SkyMed: ~620).")
+    radius_km: float = fld(6371.0, gt=0, units="km", doc="Earth radius.")
+    nadir: NadirConfig = fld(factory=NadirConfig, doc="Nadir direction distribution.")
+    subpoint_latitude_deg: Range = fld(
+        (-90.0, 90.0), units="deg", doc="Latitude range of the point beneath the target (area-uniform)."
+    )
+    cloud_rotation_deg: float = fld(
+        360.0, ge=0, le=360, units="deg", doc="Clouds turn about the pole by U(-x/2, x/2) relative to the ground."
+    )
+
+    def check(self) -> list[tuple[str, str]]:
+        return _range_check("subpoint_latitude_deg", self.subpoint_latitude_deg, -90, 90)
+
+
+@dataclass(frozen=True)
+class SceneConfig:
+    """Which scene (a file in `scenes/`) surrounds the target."""
+
+    name: str = fld("earth_orbit", doc="Scene name: a `scenes/<name>.yaml` file (earth_orbit, deep_space, lab).")
+
+
+@dataclass(frozen=True)
+class RenderConfig:
+    """Renderer settings."""
+
+    backend: str = fld("blender", choices=("blender", "mitsuba"), doc="Render backend.")
+    samples: int = fld(16, ge=1, le=65536, doc="Samples per pixel.")
+    max_bounces: int = fld(4, ge=0, le=1024, doc="Maximum light bounces.")
+    denoise: str = fld("none", choices=("none", "oidn_fast", "oidn"), doc="Denoiser.")
+    adaptive_threshold: float = fld(0.0, ge=0, le=1, doc="Cycles adaptive-sampling noise threshold (0: off).")
+    threads: int = fld(0, ge=0, le=1024, doc="Render threads (0: all cores).")
+    device: str = fld("auto", choices=("auto", "cpu", "cuda", "optix"), doc="Compute device (auto: OptiX > CUDA > CPU).")
+    quality: str = fld(
+        "standard", choices=("draft", "standard", "high"),
+        doc="Scene detail: `draft` (no clouds/atmosphere), `standard` (cloud shell, limb-glow atmosphere), "
+        "`high` (volumetric atmosphere).",
+    )
+    persistent_data: bool = fld(True, doc="Keep scene data between frames (Cycles persistent data).")
+
+
+@dataclass(frozen=True)
+class GlareConfig:
+    """Bloom of bright pixels."""
+
+    enabled: bool = fld(True, doc="Apply glare.")
+    threshold: float = fld(1.0, ge=0, doc="Display-referred level above which light blooms.")
+    strength: float = fld(0.25, ge=0, le=10, doc="Fraction of the above-threshold energy spread into the halo.")
+    size_px: float = fld(12.0, gt=0, le=1000, units="px", doc="Halo radius (at the output resolution).")
+
+
+@dataclass(frozen=True)
+class NoiseConfig:
+    """Additive Gaussian noise (shot/read noise)."""
+
+    sigma: float = fld(0.01, ge=0, le=1, doc="Standard deviation, in display units (1 = full scale).")
+
+
+@dataclass(frozen=True)
+class BlurConfig:
+    """Gaussian blur (depth of field / optics)."""
+
+    sigma_px: float = fld(0.8, ge=0, le=100, units="px", doc="Standard deviation of the blur kernel (0: none).")
+
+
+@dataclass(frozen=True)
+class PostprocessConfig:
+    """From the linear HDR render to the 8-bit image (order: exposure, glare, grayscale, tone, blur, noise)."""
+
+    exposure: float = fld(0.01, gt=0, doc="Multiplier from linear radiance (W/m^2/sr units) to display-linear.")
+    tone_curve: str = fld("srgb", choices=("linear", "srgb", "gamma"), doc="Transfer function to 8-bit.")
+    gamma: float = fld(2.2, gt=0, le=10, doc="Exponent when tone_curve is `gamma`.")
+    grayscale: bool = fld(True, doc="Convert to luminance (Rec.709 weights of the working space).")
+    glare: GlareConfig = fld(factory=GlareConfig, doc="Bloom.")
+    noise: NoiseConfig = fld(factory=NoiseConfig, doc="Noise.")
+    blur: BlurConfig = fld(factory=BlurConfig, doc="Blur.")
+    jpeg_quality: int = fld(95, ge=1, le=100, doc="JPEG quality.")
+
+
+@dataclass(frozen=True)
+class OutputConfig:
+    """What is written and in which layout."""
+
+    layout: str = fld("speedplus", choices=("speedplus", "speed"), doc="Label/folder layout.")
+    domain: str = fld("synthetic", doc="SPEED+ domain folder name.")
+    image_format: str = fld("jpg", choices=("jpg", "png"), doc="Image file format.")
+    write_masks: bool = fld(True, doc="Write lossless target masks (PNG) beside the images.")
+    keep_exr: bool = fld(True, doc="Keep the linear multilayer EXR of each frame (needed by `cpdgen postprocess`).")
+
+    def check(self) -> list[tuple[str, str]]:
+        if not self.domain or any(c in self.domain for c in "/\\ ") or self.domain.startswith("."):
+            return [("domain", f"got {self.domain!r}; expected a plain folder name")]
+        return []
+
+
+@dataclass(frozen=True)
+class Config:
+    """A cpdgen mission config (schema version 1)."""
+
+    schema_version: int = fld(doc=f"Schema version; this cpdgen reads {SCHEMA_VERSION}.")
+    name: str = fld("cpdgen-dataset", doc="Dataset name (free text, recorded in the labels).")
+    dataset: DatasetConfig = fld(factory=DatasetConfig, doc="Size, seed and split.")
+    camera: CameraConfig = fld(factory=CameraConfig, doc="Camera.")
+    target: TargetConfig = fld(factory=TargetConfig, doc="Spacecraft.")
+    pose: PoseConfig = fld(factory=PoseConfig, doc="Pose distribution.")
+    illumination: IlluminationConfig = fld(factory=IlluminationConfig, doc="Sun.")
+    scene: SceneConfig = fld(factory=SceneConfig, doc="Scene.")
+    earth: EarthConfig = fld(factory=EarthConfig, doc="Orbit geometry.")
+    render: RenderConfig = fld(factory=RenderConfig, doc="Renderer.")
+    postprocess: PostprocessConfig = fld(factory=PostprocessConfig, doc="Post-processing.")
+    output: OutputConfig = fld(factory=OutputConfig, doc="Output.")
+
+    def check(self) -> list[tuple[str, str]]:
+        if self.schema_version != SCHEMA_VERSION:
+            return [
+                ("schema_version", f"got {self.schema_version}; this cpdgen reads schema version {SCHEMA_VERSION}")
+            ]
+        return []
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-data form (what `resolved config` files contain)."""
+        return to_plain(self)
+
+
+def _set_dotted(data: dict[str, Any], dotted: str, value: Any) -> None:
+    node = data
+    parts = dotted.split(".")
+    for p in parts[:-1]:
+        nxt = node.get(p)
+        if nxt is None:
+            nxt = node[p] = {}
+        if not isinstance(nxt, dict):
+            raise ConfigError([("--set", dotted, f"{p!r} is not a mapping, cannot set a key inside it")])
+        node = nxt
+    node[parts[-1]] = value
+
+
+def apply_overrides(data: dict[str, Any], overrides: Iterable[str]) -> dict[str, Any]:
+    """Apply ``dotted.key=value`` overrides (value parsed as YAML) to a raw config dict, in place."""
+    for item in overrides:
+        if "=" not in item:
+            raise ConfigError([("--set", item, "expected dotted.key=value")])
+        key, raw = item.split("=", 1)
+        key = key.strip()
+        if not key or any(not p for p in key.split(".")):
+            raise ConfigError([("--set", item, "expected dotted.key=value with a non-empty key")])
+        try:
+            value = yaml.safe_load(raw) if raw.strip() else ""
+        except yaml.YAMLError as exc:
+            raise ConfigError([("--set", key, f"value {raw!r} is not valid YAML: {exc}")]) from None
+        _set_dotted(data, key, value)
+    return data
+
+
+def parse_config(data: Any, source: str = "<config>") -> Config:
+    """Validate a raw mapping into a :class:`Config`. Raises :class:`ConfigError`."""
+    if isinstance(data, Mapping) and "schema_version" not in data:
+        raise ConfigError(
+            [(source, "schema_version", f"missing required key; expected schema_version: {SCHEMA_VERSION}")]
+        )
+    return build(Config, data, source)
+
+
+def load_config(path: str | Path, overrides: Iterable[str] = ()) -> Config:
+    """Read a YAML mission config, apply ``--set`` overrides, and validate it.
+
+    Raises:
+        ConfigError: the file is missing or unreadable, is not YAML, or does not match the schema.
+    """
+    p = Path(path)
+    source = str(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError([(source, "", "file not found")]) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError([(source, "", f"cannot read the file: {exc}")]) from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ConfigError([(source, "", f"not valid YAML: {exc}")]) from None
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ConfigError([(source, "", f"expected a mapping at the top level, got {type(data).__name__}")])
+    apply_overrides(data, overrides)
+    return parse_config(data, source)
+
+
+def config_hash(cfg: Config) -> str:
+    """SHA-256 (hex, 16 chars) of the resolved config, canonical JSON: identifies shards made from it."""
+    blob = json.dumps(cfg.to_dict(), sort_keys=True, separators=(",", ":")).encode()
+    return hashlib.sha256(blob).hexdigest()[:16]
+
+
+def schema_reference() -> str:
+    """Markdown reference of the whole schema (the content of docs/config_schema.md)."""
+    head = schema_markdown(Config, f"cpdgen mission config reference (schema version {SCHEMA_VERSION})")
+    note = (
+        "\n\n_Generated from the typed schema in `cpdgen/config.py` by `cpdgen schema`; do not edit by hand._\n"
+    )
+    return head + note

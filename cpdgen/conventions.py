@@ -1,0 +1,129 @@
+"""Frame conventions: the one place where every axis and quaternion convention of cpdgen is defined.
+
+Frames
+------
+``body``
+    The target's body frame (the frame of its mesh and keypoints), metres. For the Tango asset this is
+    SLAB's Tango frame, so SPEED/SPEED+ labels are in the keypoint frame SPEED users already have.
+``cam`` (a.k.a. VBS, the SPEED "vision based sensor" frame)
+    OpenCV camera axes: +z boresight, +x right (pixel column u grows), +y down (pixel row v grows).
+``blender_cam``
+    Blender's camera axes: looks down -z, +y up, +x right. ``p_blender_cam = B @ p_cam`` with
+    ``B = diag(1, -1, -1)`` (:data:`R_BLENDER_CAM_FROM_CV`).
+``earth``
+    Earth-fixed frame: +z north pole, +x through (lat 0, lon 0), +y through (lat 0, lon 90 E).
+
+Pose
+----
+A pose is ``(R_cam_from_body, t_cam_body_m)``: ``p_cam = R_cam_from_body @ p_body + t_cam_body_m``.
+``t_cam_body_m`` is SPEED's ``r_Vo2To_vbs_true``: the vector from the camera origin to the body origin,
+in camera axes, metres.
+
+Quaternions
+-----------
+SPEED's ``q_vbs2tango`` is scalar first ``[q0, q1, q2, q3]``. The SPEED utilities' ``quat2dcm(q)`` gives the
+DCM that maps vector components from the camera frame into the body frame, so
+``R_cam_from_body = quat2dcm(q).T``. In scipy terms (scalar last) this is
+``Rotation.from_quat([q1, q2, q3, q0]).as_matrix()``. cpdgen writes the sign with ``q0 >= 0``.
+
+Pixels
+------
+OpenCV's convention: the centre of pixel (row i, column j) is at ``(u, v) = (j, i)``; the image covers
+``[-0.5, W - 0.5] x [-0.5, H - 0.5]``. A renderer whose optical axis passes through the exact sensor centre
+puts the principal point at ``((W - 1) / 2, (H - 1) / 2)``; backends shift their sensor so that the
+rendered principal point equals the ``cx, cy`` written in ``camera.json``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+__all__ = [
+    "R_BLENDER_CAM_FROM_CV",
+    "blender_camera_matrix_world",
+    "dcm_from_speed_quat",
+    "image_bounds",
+    "quat_from_rotation",
+    "rotation_from_speed_quat",
+    "speed_quat_from_rotation",
+]
+
+#: Rotation taking OpenCV camera coordinates to Blender camera coordinates (and back: it is its own inverse).
+R_BLENDER_CAM_FROM_CV: np.ndarray = np.diag([1.0, -1.0, -1.0])
+R_BLENDER_CAM_FROM_CV.setflags(write=False)
+
+
+def _canonical_sign(q_scalar_first: np.ndarray) -> np.ndarray:
+    """Flip quaternions (..., 4), scalar first, so that q0 >= 0 (q0 == 0: first non-zero component > 0)."""
+    q = np.array(q_scalar_first, dtype=np.float64, copy=True)
+    flat = q.reshape(-1, 4)
+    for row in flat:
+        nz = np.flatnonzero(np.abs(row) > 0.0)
+        if nz.size and row[nz[0]] < 0.0:
+            row *= -1.0
+    return flat.reshape(q.shape)
+
+
+def speed_quat_from_rotation(R_cam_from_body: np.ndarray) -> np.ndarray:
+    """SPEED ``q_vbs2tango`` (scalar first, q0 >= 0) from ``R_cam_from_body``.
+
+    Args:
+        R_cam_from_body: (3, 3) or (N, 3, 3) rotation matrices taking body coordinates to camera coordinates.
+
+    Returns:
+        (4,) or (N, 4) unit quaternions ``[q0, q1, q2, q3]``.
+    """
+    q_xyzw = Rotation.from_matrix(np.asarray(R_cam_from_body, dtype=np.float64)).as_quat()
+    return _canonical_sign(q_xyzw[..., [3, 0, 1, 2]])
+
+
+def quat_from_rotation(rot: Rotation) -> np.ndarray:
+    """SPEED quaternion(s) (scalar first, q0 >= 0) of a scipy ``Rotation`` that maps body to camera."""
+    return _canonical_sign(rot.as_quat()[..., [3, 0, 1, 2]])
+
+
+def rotation_from_speed_quat(q_vbs2tango: np.ndarray) -> np.ndarray:
+    """``R_cam_from_body`` (3, 3) or (N, 3, 3) from SPEED quaternion(s) ``[q0, q1, q2, q3]`` (normalised here)."""
+    q = np.asarray(q_vbs2tango, dtype=np.float64)
+    return Rotation.from_quat(q[..., [1, 2, 3, 0]]).as_matrix()
+
+
+def dcm_from_speed_quat(q: np.ndarray) -> np.ndarray:
+    """The SPEED utilities' ``quat2dcm`` written out as they define it (camera -> body DCM).
+
+    Kept literally (not via scipy) so tests can check cpdgen against the consumers' own formula.
+    ``q`` is (4,) scalar first and is normalised first, as the utilities do.
+    """
+    q = np.asarray(q, dtype=np.float64)
+    q = q / np.linalg.norm(q)
+    q0, q1, q2, q3 = q
+    dcm = np.zeros((3, 3))
+    dcm[0, 0] = 2 * q0**2 - 1 + 2 * q1**2
+    dcm[1, 1] = 2 * q0**2 - 1 + 2 * q2**2
+    dcm[2, 2] = 2 * q0**2 - 1 + 2 * q3**2
+    dcm[0, 1] = 2 * q1 * q2 + 2 * q0 * q3
+    dcm[0, 2] = 2 * q1 * q3 - 2 * q0 * q2
+    dcm[1, 0] = 2 * q1 * q2 - 2 * q0 * q3
+    dcm[1, 2] = 2 * q2 * q3 + 2 * q0 * q1
+    dcm[2, 0] = 2 * q1 * q3 + 2 * q0 * q2
+    dcm[2, 1] = 2 * q2 * q3 - 2 * q0 * q1
+    return dcm
+
+
+def blender_camera_matrix_world(R_world_from_cam: np.ndarray, t_world_cam: np.ndarray) -> np.ndarray:
+    """Blender ``camera.matrix_world`` (4, 4) for an OpenCV camera pose given in a world frame.
+
+    Args:
+        R_world_from_cam: (3, 3) rotation taking OpenCV camera coordinates to world coordinates.
+        t_world_cam: (3,) camera centre in world coordinates, metres.
+    """
+    M = np.eye(4)
+    M[:3, :3] = np.asarray(R_world_from_cam) @ R_BLENDER_CAM_FROM_CV
+    M[:3, 3] = t_world_cam
+    return M
+
+
+def image_bounds(width: int, height: int, margin_px: float = 0.0) -> tuple[float, float, float, float]:
+    """Continuous image extent ``(u_min, u_max, v_min, v_max)`` in OpenCV pixel coordinates, shrunk by a margin."""
+    return (-0.5 + margin_px, width - 0.5 - margin_px, -0.5 + margin_px, height - 0.5 - margin_px)
