@@ -168,9 +168,17 @@ def _load_cached(path: str) -> AssetMeta:
     try:
         data = yaml.safe_load(p.read_text(encoding="utf-8"))
     except FileNotFoundError:
-        known = sorted(d.name for d in ASSETS_DIR.iterdir() if (d / "asset.yaml").is_file()) if ASSETS_DIR.is_dir() else []
+        known = (
+            sorted(d.name for d in ASSETS_DIR.iterdir() if (d / "asset.yaml").is_file()) if ASSETS_DIR.is_dir() else []
+        )
         raise ConfigError(
-            [(path, "", f"asset file not found; expected an asset name ({', '.join(known)}) or a path to an asset.yaml")]
+            [
+                (
+                    path,
+                    "",
+                    f"asset file not found; expected an asset name ({', '.join(known)}) or a path to an asset.yaml",
+                )
+            ]
         ) from None
     except yaml.YAMLError as exc:
         raise ConfigError([(path, "", f"not valid YAML: {exc}")]) from None

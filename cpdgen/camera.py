@@ -180,7 +180,10 @@ def transform_points(points_body: np.ndarray, R: np.ndarray, t: np.ndarray) -> n
         Pb = P if P.ndim == 3 else P[None, :, :]
     else:
         Rb, tb, Pb = R[None, :, :], t[None, :], P
-    out = [Rb[..., i, 0] * Pb[..., 0] + Rb[..., i, 1] * Pb[..., 1] + Rb[..., i, 2] * Pb[..., 2] + tb[..., i] for i in range(3)]
+    out = [
+        Rb[..., i, 0] * Pb[..., 0] + Rb[..., i, 1] * Pb[..., 1] + Rb[..., i, 2] * Pb[..., 2] + tb[..., i]
+        for i in range(3)
+    ]
     return np.stack(out, axis=-1)
 
 

@@ -78,7 +78,9 @@ def _cmd_sample(args: argparse.Namespace) -> int:
     n = len(frames) if frames is not None else cfg.dataset.frames
     dt = time.perf_counter() - t0
     print(f"sampled {n} frames in {dt:.2f} s -> {layout.root} ({cfg.output.layout} layout)")
-    print(f"  labels: {', '.join(str(layout.split_json(s).relative_to(layout.root)) for s in cfg.dataset.split_sizes())}")
+    print(
+        f"  labels: {', '.join(str(layout.split_json(s).relative_to(layout.root)) for s in cfg.dataset.split_sizes())}"
+    )
     print(f"  metadata: {layout.metadata.relative_to(layout.root)}  camera: camera.json  keypoints: models/")
     return EXIT_OK
 
@@ -104,8 +106,10 @@ def _cmd_check_config(args: argparse.Namespace) -> int:
     plan = DatasetPlan.from_config(cfg)
     sys.stdout.write(yaml.safe_dump(cfg.to_dict(), sort_keys=False))
     fov = plan.camera.fov_deg()
-    print(f"# ok: config hash {config_hash(cfg)}; camera {plan.camera.width}x{plan.camera.height}, "
-          f"fov {fov[0]:.2f} x {fov[1]:.2f} deg; asset {plan.asset.name} ({len(plan.asset.keypoints)} keypoints)")
+    print(
+        f"# ok: config hash {config_hash(cfg)}; camera {plan.camera.width}x{plan.camera.height}, "
+        f"fov {fov[0]:.2f} x {fov[1]:.2f} deg; asset {plan.asset.name} ({len(plan.asset.keypoints)} keypoints)"
+    )
     return EXIT_OK
 
 

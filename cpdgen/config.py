@@ -50,7 +50,7 @@ class DatasetConfig:
     seed: int = fld(
         0, ge=0, lt=2**63, doc="Dataset seed: with the frame index it determines every random draw of a frame."
     )
-    splits: Mapping[str, float] = fld(
+    splits: Mapping[str, int | float] = fld(
         factory=lambda: {"train": 0.8, "validation": 0.2},
         doc="Split name -> size (integers that sum to `frames`) or fraction (numbers that sum to 1). "
         "Frames are assigned to splits by a seeded uniform random permutation.",
@@ -68,13 +68,19 @@ class DatasetConfig:
         if all_int:
             if any(v < 0 for v in vals) or sum(vals) != self.frames:
                 errs.append(
-                    ("splits", f"got sizes {dict(self.splits)} summing to {sum(vals)}; expected non-negative "
-                     f"integers summing to dataset.frames = {self.frames}")
+                    (
+                        "splits",
+                        f"got sizes {dict(self.splits)} summing to {sum(vals)}; expected non-negative "
+                        f"integers summing to dataset.frames = {self.frames}",
+                    )
                 )
         elif any(v < 0 or v > 1 for v in vals) or abs(sum(vals) - 1.0) > 1e-9:
             errs.append(
-                ("splits", f"got fractions {dict(self.splits)} summing to {sum(vals):g}; expected numbers in "
-                 "[0, 1] summing to 1 (or integer sizes summing to dataset.frames)")
+                (
+                    "splits",
+                    f"got fractions {dict(self.splits)} summing to {sum(vals):g}; expected numbers in "
+                    "[0, 1] summing to 1 (or integer sizes summing to dataset.frames)",
+                )
             )
         return errs
 
@@ -168,8 +174,10 @@ class OffsetConfig:
     """Image-plane offset of the target: bivariate normal, truncated so that the target stays in frame."""
 
     mean_frac: tuple[float, float] = fld(
-        (0.0, 0.0), ge=-0.5, le=0.5, doc="Mean offset of the body origin's image from the principal point, as "
-        "fractions of image width and height."
+        (0.0, 0.0),
+        ge=-0.5,
+        le=0.5,
+        doc="Mean offset of the body origin's image from the principal point, as fractions of image width and height.",
     )
     sigma_frac: tuple[float, float] = fld(
         (0.15, 0.15), ge=0, le=2, doc="Standard deviation of the offset, fractions of image width and height."
@@ -280,9 +288,12 @@ class RenderConfig:
     denoise: str = fld("none", choices=("none", "oidn_fast", "oidn"), doc="Denoiser.")
     adaptive_threshold: float = fld(0.0, ge=0, le=1, doc="Cycles adaptive-sampling noise threshold (0: off).")
     threads: int = fld(0, ge=0, le=1024, doc="Render threads (0: all cores).")
-    device: str = fld("auto", choices=("auto", "cpu", "cuda", "optix"), doc="Compute device (auto: OptiX > CUDA > CPU).")
+    device: str = fld(
+        "auto", choices=("auto", "cpu", "cuda", "optix"), doc="Compute device (auto: OptiX > CUDA > CPU)."
+    )
     quality: str = fld(
-        "standard", choices=("draft", "standard", "high"),
+        "standard",
+        choices=("draft", "standard", "high"),
         doc="Scene detail: `draft` (no clouds/atmosphere), `standard` (cloud shell, limb-glow atmosphere), "
         "`high` (volumetric atmosphere).",
     )
@@ -362,9 +373,17 @@ class Config:
 
     def check(self) -> list[tuple[str, str]]:
         if self.schema_version != SCHEMA_VERSION:
-            return [
-                ("schema_version", f"got {self.schema_version}; this cpdgen reads schema version {SCHEMA_VERSION}")
-            ]
+            return [("schema_version", f"got {self.schema_version}; this cpdgen reads schema version {SCHEMA_VERSION}")]
+        if self.output.layout == "speed":
+            bad = [s for s in self.dataset.splits if s not in ("train", "test", "real", "real_test")]
+            if bad:
+                return [
+                    (
+                        "dataset.splits",
+                        f"got split names {bad}; the speed layout has train, test, real and "
+                        "real_test (use output.layout: speedplus for other names)",
+                    )
+                ]
         return []
 
     def to_dict(self) -> dict[str, Any]:
@@ -446,7 +465,5 @@ def config_hash(cfg: Config) -> str:
 def schema_reference() -> str:
     """Markdown reference of the whole schema (the content of docs/config_schema.md)."""
     head = schema_markdown(Config, f"cpdgen mission config reference (schema version {SCHEMA_VERSION})")
-    note = (
-        "\n\n_Generated from the typed schema in `cpdgen/config.py` by `cpdgen schema`; do not edit by hand._\n"
-    )
+    note = "\n\n_Generated from the typed schema in `cpdgen/config.py` by `cpdgen schema`; do not edit by hand._\n"
     return head + note

@@ -72,13 +72,6 @@ class DatasetPlan:
         camera = camera_from_config(cfg.camera)
         asset = load_asset(cfg.target.asset)
         load_scene(cfg.scene.name)
-        if cfg.output.layout == "speed":
-            bad = [s for s in cfg.dataset.split_sizes() if s not in ("train", "test", "real", "real_test")]
-            if bad:
-                raise ConfigError(
-                    [("<config>", "dataset.splits", f"got split names {bad}; the speed layout has train, test, "
-                      "real and real_test (use output.layout: speedplus for other names)")]
-                )
         names, split_of = split_assignment(cfg)
         return cls(cfg, camera, asset, names, split_of, PoseSampler(cfg, camera, asset))
 
@@ -112,9 +105,15 @@ def check_output_dir(out: Path, cfg: Config, force: bool) -> None:
             raise ConfigError([(str(prov), "", f"cannot read the existing provenance file: {exc}")]) from None
         if old.get("config_hash") != config_hash(cfg):
             raise ConfigError(
-                [(str(out), "", f"holds a dataset made from another config (hash {old.get('config_hash')}, this "
-                  f"config is {config_hash(cfg)}); nothing was written. Use another --out, or --force to overwrite "
-                  "its labels")]
+                [
+                    (
+                        str(out),
+                        "",
+                        f"holds a dataset made from another config (hash {old.get('config_hash')}, this "
+                        f"config is {config_hash(cfg)}); nothing was written. Use another --out, or --force to "
+                        "overwrite its labels",
+                    )
+                ]
             )
 
 

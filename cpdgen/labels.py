@@ -119,9 +119,13 @@ class DatasetLayout:
     @property
     def pose_keys(self) -> tuple[str, str]:
         """(quaternion key, translation key) of the split files."""
-        return ("q_vbs2tango_true", "r_Vo2To_vbs_true") if self.layout == "speedplus" else (
-            "q_vbs2tango",
-            "r_Vo2To_vbs_true",
+        return (
+            ("q_vbs2tango_true", "r_Vo2To_vbs_true")
+            if self.layout == "speedplus"
+            else (
+                "q_vbs2tango",
+                "r_Vo2To_vbs_true",
+            )
         )
 
 
@@ -267,8 +271,10 @@ def write_keypoint_files(models_dir: Path, asset: AssetMeta) -> None:
     doc = {
         "asset": asset.name,
         "frame": "body (metres); keypoints of hinged parts at hinge angle 0 (see metadata panel_angles_rad)",
-        "keypoints": [{"index": i, "name": k.name, "part": k.part, "xyz_m": list(k.position)}
-                      for i, k in enumerate(asset.keypoints)],
+        "keypoints": [
+            {"index": i, "name": k.name, "part": k.part, "xyz_m": list(k.position)}
+            for i, k in enumerate(asset.keypoints)
+        ],
     }
     atomic_write_text(models_dir / "keypoints.json", json.dumps(doc, indent=2) + "\n")
     s = io.StringIO()

@@ -23,8 +23,8 @@ import logging
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.special import ndtr, ndtri
 from scipy.spatial.transform import Rotation
+from scipy.special import ndtr, ndtri
 
 from .assets import AssetMeta
 from .camera import CameraModel, tight_box, transform_points
@@ -56,7 +56,9 @@ def uniform_rotations(u: np.ndarray) -> Rotation:
     """Haar-uniform rotations from (F, 3) uniforms (Shoemake 1992)."""
     u1, u2, u3 = u[:, 0], u[:, 1], u[:, 2]
     a, b = np.sqrt(1.0 - u1), np.sqrt(u1)
-    q_xyzw = np.stack([a * np.sin(TWO_PI * u2), a * np.cos(TWO_PI * u2), b * np.sin(TWO_PI * u3), b * np.cos(TWO_PI * u3)], axis=1)
+    q_xyzw = np.stack(
+        [a * np.sin(TWO_PI * u2), a * np.cos(TWO_PI * u2), b * np.sin(TWO_PI * u3), b * np.cos(TWO_PI * u3)], axis=1
+    )
     return Rotation.from_quat(q_xyzw)
 
 
@@ -198,8 +200,14 @@ class PoseSampler:
         fx, fy, cx, cy = camera.fx, camera.fy, camera.cx, camera.cy
         planes = np.array([[fx, 0, cx - u0], [-fx, 0, u1 - cx], [0, fy, cy - v0], [0, -fy, v1 - cy]], dtype=np.float64)
         self._frustum = planes / np.linalg.norm(planes, axis=1, keepdims=True)
-        corners_px = np.array([[-0.5, -0.5], [camera.width - 0.5, -0.5], [camera.width - 0.5, camera.height - 0.5],
-                               [-0.5, camera.height - 0.5]])
+        corners_px = np.array(
+            [
+                [-0.5, -0.5],
+                [camera.width - 0.5, -0.5],
+                [camera.width - 0.5, camera.height - 0.5],
+                [-0.5, camera.height - 0.5],
+            ]
+        )
         self._corner_rays = self._pixel_rays(corners_px)
         gu, gv = np.meshgrid(np.linspace(0, camera.width - 1, 32), np.linspace(0, camera.height - 1, 20))
         self._grid_rays = self._pixel_rays(np.stack([gu.ravel(), gv.ravel()], axis=1))
@@ -220,7 +228,12 @@ class PoseSampler:
         if half > min(fov_h, fov_v) / 2:
             log.warning(
                 "target bounding sphere (%.2f m) at the minimum range %.1f m spans %.1f deg, more than half the "
-                "field of view (%.1f x %.1f deg): frames may not fit in the image", rho, d, 2 * half, fov_h, fov_v
+                "field of view (%.1f x %.1f deg): frames may not fit in the image",
+                rho,
+                d,
+                2 * half,
+                fov_h,
+                fov_v,
             )
 
     # ------------------------------------------------------------------------------------------
@@ -281,7 +294,9 @@ class PoseSampler:
             p = pending
             if attempt < oc.max_attempts:
                 z = ndtri(uniforms(seed, idx[p], "offset", attempt, 2))
-                off = np.stack([mx + sx * z[:, 0], my + sy * (rho * z[:, 0] + np.sqrt(1 - rho * rho) * z[:, 1])], axis=1)
+                off = np.stack(
+                    [mx + sx * z[:, 0], my + sy * (rho * z[:, 0] + np.sqrt(1 - rho * rho) * z[:, 1])], axis=1
+                )
             else:
                 off = np.zeros((p.size, 2))  # last resort: centred
             ray = np.stack([off[:, 0] / cam.fx, off[:, 1] / cam.fy, np.ones(p.size)], axis=1)
@@ -289,8 +304,10 @@ class PoseSampler:
             sun, ecl, n_sun = self._sample_sun(seed, idx[p], attempt, t, nadir[p], R_earth_m)
             sun_b = _rotate_inv(R[p], sun)  # R^T s: body frame
             angles = self._panel_angles(seed, idx[p], sun_b)
-            kp_body = self.asset.keypoints_posed(angles) if angles.shape[1] else np.broadcast_to(
-                self.asset.keypoints_rest, (p.size, *self.asset.keypoints_rest.shape)
+            kp_body = (
+                self.asset.keypoints_posed(angles)
+                if angles.shape[1]
+                else np.broadcast_to(self.asset.keypoints_rest, (p.size, *self.asset.keypoints_rest.shape))
             )
             ok = self._fits(kp_body, R[p], t)
             if attempt == oc.max_attempts:
@@ -298,15 +315,23 @@ class PoseSampler:
             else:
                 ok_store = ok
             sel = p[ok_store]
-            out_t[sel], out_off[sel], out_sun[sel], out_ecl[sel] = t[ok_store], off[ok_store], sun[ok_store], ecl[ok_store]
+            out_t[sel], out_off[sel], out_sun[sel], out_ecl[sel] = (
+                t[ok_store],
+                off[ok_store],
+                sun[ok_store],
+                ecl[ok_store],
+            )
             out_panels[sel], out_kp[sel] = angles[ok_store], kp_body[ok_store]
             fits[sel] = ok[ok_store]
             off_attempts[sel] = attempt + 1
             sun_attempts[sel] = n_sun[ok_store]
             pending = p[~ok_store]
         if not fits.all():
-            log.warning("%d of %d frames do not fit in the image even centred (flagged fits_in_frame=false)",
-                        int((~fits).sum()), F)
+            log.warning(
+                "%d of %d frames do not fit in the image even centred (flagged fits_in_frame=false)",
+                int((~fits).sum()),
+                F,
+            )
 
         sun_body = _rotate_inv(R, out_sun)
         cam_dir = -out_t / np.linalg.norm(out_t, axis=1, keepdims=True)
@@ -470,8 +495,9 @@ class PoseSampler:
                 & (np.linalg.norm(proj, axis=1) > 0)
             )
             d_arc = np.arcsin(np.clip(np.abs(en), 0.0, 1.0))
-            d_end = np.minimum(np.arccos(np.clip(np.sum(e * ra, axis=1), -1, 1)),
-                               np.arccos(np.clip(np.sum(e * rb, axis=1), -1, 1)))
+            d_end = np.minimum(
+                np.arccos(np.clip(np.sum(e * ra, axis=1), -1, 1)), np.arccos(np.clip(np.sum(e * rb, axis=1), -1, 1))
+            )
             dmin = np.minimum(dmin, np.where(within, d_arc, d_end))
         in_view = inside | (dmin <= beta)
         cosang = np.sum(e[:, None, :] * self._grid_rays[None], axis=-1)

@@ -43,7 +43,12 @@ class Backend(Protocol):
 #: name -> (module, class name, python module the backend needs, install hint)
 BACKENDS: dict[str, tuple[str, str, str, str]] = {
     "blender": ("cpdgen.backends.blender", "BlenderBackend", "bpy", "pip install 'cpdgen[blender]'  (bpy==5.0.1)"),
-    "mitsuba": ("cpdgen.backends.mitsuba", "MitsubaBackend", "mitsuba", "pip install 'cpdgen[mitsuba]'  (mitsuba==3.9.1)"),
+    "mitsuba": (
+        "cpdgen.backends.mitsuba",
+        "MitsubaBackend",
+        "mitsuba",
+        "pip install 'cpdgen[mitsuba]'  (mitsuba==3.9.1)",
+    ),
 }
 
 
@@ -66,7 +71,9 @@ def create_backend(name: str, render: RenderConfig, asset: AssetMeta, scene: Sce
         raise BackendUnavailable(f"unknown backend {name!r}; expected one of: {', '.join(BACKENDS)}")
     mod_name, cls_name, dep, hint = BACKENDS[name]
     if importlib.util.find_spec(dep) is None:
-        raise BackendUnavailable(f"the {name!r} backend needs the Python module {dep!r}, which is not installed: {hint}")
+        raise BackendUnavailable(
+            f"the {name!r} backend needs the Python module {dep!r}, which is not installed: {hint}"
+        )
     try:
         mod = importlib.import_module(mod_name)
     except ModuleNotFoundError as exc:
