@@ -12,7 +12,7 @@ target:
   asset: tango
 pose:
   # Tango is ~1 m across: SPEED's ranges are shorter than CPD's.
-  distance: {mean_m: 7.0, sigma_m: 3.0, min_m: 3.0, max_m: 30.0}
+  distance: {mean_m: 8.0, sigma_m: 4.0, min_m: 4.5, max_m: 30.0}
   offset: {sigma_frac: [0.15, 0.15], constraint: keypoints, margin_px: 8}
 illumination:
   sun_target_camera_deg: [0.0, 100.0]

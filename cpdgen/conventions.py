@@ -58,10 +58,11 @@ def _canonical_sign(q_scalar_first: np.ndarray) -> np.ndarray:
     """Flip quaternions (..., 4), scalar first, so that q0 >= 0 (q0 == 0: first non-zero component > 0)."""
     q = np.array(q_scalar_first, dtype=np.float64, copy=True)
     flat = q.reshape(-1, 4)
-    for row in flat:
-        nz = np.flatnonzero(np.abs(row) > 0.0)
-        if nz.size and row[nz[0]] < 0.0:
-            row *= -1.0
+    flat[flat[:, 0] < 0.0] *= -1.0
+    for i in np.flatnonzero(flat[:, 0] == 0.0):  # rare: decide on the first non-zero component
+        nz = np.flatnonzero(flat[i] != 0.0)
+        if nz.size and flat[i, nz[0]] < 0.0:
+            flat[i] *= -1.0
     return flat.reshape(q.shape)
 
 

@@ -209,7 +209,7 @@ class PoseSampler:
             ]
         )
         self._corner_rays = self._pixel_rays(corners_px)
-        gu, gv = np.meshgrid(np.linspace(0, camera.width - 1, 32), np.linspace(0, camera.height - 1, 20))
+        gu, gv = np.meshgrid(np.linspace(0, camera.width - 1, 16), np.linspace(0, camera.height - 1, 10))
         self._grid_rays = self._pixel_rays(np.stack([gu.ravel(), gv.ravel()], axis=1))
         self._check_fits()
 
@@ -500,8 +500,11 @@ class PoseSampler:
             )
             dmin = np.minimum(dmin, np.where(within, d_arc, d_end))
         in_view = inside | (dmin <= beta)
-        cosang = np.sum(e[:, None, :] * self._grid_rays[None], axis=-1)
-        frac = np.mean(cosang >= np.cos(beta)[:, None], axis=1)
+        frac = np.zeros(e.shape[0])
+        v = np.flatnonzero(in_view)
+        g = self._grid_rays
+        cosang = e[v, 0:1] * g[None, :, 0] + e[v, 1:2] * g[None, :, 1] + e[v, 2:3] * g[None, :, 2]
+        frac[v] = np.mean(cosang >= np.cos(beta[v])[:, None], axis=1)
         return in_view, frac
 
     def _frustum_noborder(self) -> np.ndarray:
