@@ -4,7 +4,7 @@ schema_version: 1
 name: tango
 description: Tango-like spacecraft whose geometry agrees with SLAB's 11 Tango keypoints
 mesh: tango.glb
-bounding_radius_m: 0.85
+bounding_radius_m: 0.78
 parts:
   - {name: body, material: mli}
   - {name: solar_panel, material: solar_cell}
