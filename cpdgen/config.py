@@ -26,6 +26,7 @@ __all__ = [
     "ConfigError",
     "apply_overrides",
     "config_hash",
+    "label_hash",
     "load_config",
     "parse_config",
 ]
@@ -305,9 +306,13 @@ class GlareConfig:
     """Bloom of bright pixels."""
 
     enabled: bool = fld(True, doc="Apply glare.")
-    threshold: float = fld(1.0, ge=0, doc="Display-referred level above which light blooms.")
-    strength: float = fld(0.25, ge=0, le=10, doc="Fraction of the above-threshold energy spread into the halo.")
-    size_px: float = fld(12.0, gt=0, le=1000, units="px", doc="Halo radius (at the output resolution).")
+    threshold: float = fld(1.0, ge=0, doc="Display-linear luminance above which light blooms.")
+    strength: float = fld(
+        0.25, ge=0, le=10, doc="Halo energy as a fraction of the above-threshold energy (added, not moved)."
+    )
+    size_px: float = fld(
+        12.0, gt=0, le=1000, units="px", doc="Halo size: a Gaussian of sigma size_px/2, zero beyond 4 size_px."
+    )
 
 
 @dataclass(frozen=True)
@@ -459,6 +464,19 @@ def load_config(path: str | Path, overrides: Iterable[str] = ()) -> Config:
 def config_hash(cfg: Config) -> str:
     """SHA-256 (hex, 16 chars) of the resolved config, canonical JSON: identifies shards made from it."""
     blob = json.dumps(cfg.to_dict(), sort_keys=True, separators=(",", ":")).encode()
+    return hashlib.sha256(blob).hexdigest()[:16]
+
+
+def label_hash(cfg: Config) -> str:
+    """Hash of everything that determines a dataset's labels (the config without `render` and `postprocess`).
+
+    Shards and datasets are compatible when their label hashes agree; renderer and post-processing settings are
+    recorded per shard and per frame.
+    """
+    d = cfg.to_dict()
+    d.pop("render", None)
+    d.pop("postprocess", None)
+    blob = json.dumps(d, sort_keys=True, separators=(",", ":")).encode()
     return hashlib.sha256(blob).hexdigest()[:16]
 
 
