@@ -51,6 +51,42 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--frames", metavar="A:B", help="only frames A..B-1 (0-based)")
     p.add_argument("--force", action="store_true", help="overwrite labels made from another config")
 
+    p = sub.add_parser(
+        "render",
+        help="render a dataset (or one shard of it) with Blender Cycles",
+        description="Render frames with a backend: linear EXR, post-processed image, masks and labels per frame. "
+        "Re-running the same command skips finished frames. Without --shard/--frames the labels are merged at the "
+        "end; with them, run `cpdgen merge` once all shards are done.",
+    )
+    _add_config_args(p)
+    p.add_argument("--out", required=True, help="dataset folder (shared by all shards)")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--shard", metavar="I/N", help="render shard I of N (0-based, contiguous frame blocks)")
+    g.add_argument("--frames", metavar="A:B", help="render frames A..B-1 (0-based)")
+    p.add_argument("--backend", choices=("blender", "mitsuba"), help="override render.backend")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--force", action="store_true", help="render into a folder made from another config")
+
+    p = sub.add_parser("merge", help="build the final label files from all shards of a dataset")
+    p.add_argument("data", help="dataset folder")
+
+    p = sub.add_parser(
+        "postprocess",
+        help="re-run post-processing from the kept HDR renders with new settings",
+        description="Re-run glare, grayscale, tone curve, blur and noise from the linear EXRs (no rendering) and "
+        "record the parameters used. Only postprocess.* settings may be changed.",
+    )
+    p.add_argument("data", help="dataset folder")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="postprocess.KEY=VALUE")
+    p.add_argument("--frames", metavar="A:B", help="only frames A..B-1")
+    p.add_argument("--no-progress", action="store_true")
+
+    p = sub.add_parser("preview", help="contact sheet PNG of frames with keypoints and boxes drawn")
+    p.add_argument("data", help="dataset folder")
+    p.add_argument("--frames", metavar="A:B", default="0:16", help="frames to show (default 0:16)")
+    p.add_argument("--out", help="PNG path (default <data>/preview.png)")
+    p.add_argument("--cols", type=int, default=4)
+
     p = sub.add_parser("schema", help="print the config schema reference (Markdown)")
     p.add_argument("--out", help="write to this file instead of standard output")
 
@@ -113,7 +149,92 @@ def _cmd_check_config(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-COMMANDS = {"sample": _cmd_sample, "schema": _cmd_schema, "check-config": _cmd_check_config}
+def _cmd_render(args: argparse.Namespace) -> int:
+    from .backends import BackendUnavailable
+    from .config import load_config
+    from .dataset import parse_frame_range
+    from .pipeline import ShardRenderer, format_ranges, merge, parse_shard
+
+    overrides = list(args.overrides)
+    if args.backend:
+        overrides.append(f"render.backend={args.backend}")
+    cfg = load_config(args.config, overrides)
+    if args.shard:
+        frames = parse_shard(args.shard, cfg.dataset.frames)
+    elif args.frames:
+        frames = parse_frame_range(args.frames, cfg.dataset.frames)
+    else:
+        frames = range(cfg.dataset.frames)
+    try:
+        rep = ShardRenderer(cfg, args.out, frames, progress=not args.no_progress, force=args.force).run()
+    except BackendUnavailable as exc:
+        print(f"cpdgen render: {exc}", file=sys.stderr)
+        return EXIT_FAIL
+    n = len(rep.rendered)
+    per = (
+        f", {rep.wall_seconds / n:.2f} s/frame wall, {rep.render_seconds / n:.2f} s/frame in the renderer" if n else ""
+    )
+    print(
+        f"frames {frames.start}:{frames.stop}: {n} rendered, {len(rep.skipped)} already done, "
+        f"{len(rep.failed)} failed{per}"
+    )
+    for k, err in list(rep.failed.items())[:10]:
+        print(f"  frame {k} failed: {err}", file=sys.stderr)
+    if not (args.shard or args.frames):
+        m = merge(args.out)
+        print(
+            f"labels: {len(m.done)} frames -> {m.layout.root}"
+            + (f"; missing {format_ranges(m.missing)}" if m.missing else "")
+        )
+    else:
+        print(f"when all shards are done: cpdgen merge {args.out}")
+    return EXIT_FAIL if rep.failed else EXIT_OK
+
+
+def _cmd_merge(args: argparse.Namespace) -> int:
+    from .pipeline import format_ranges, merge
+
+    m = merge(args.data)
+    print(f"merged {len(m.done)} frames from {m.shards} shard manifests -> {m.layout.root}")
+    if m.missing:
+        print(f"missing {len(m.missing)} frames: {format_ranges(m.missing)}")
+    for k, err in list(m.failed.items())[:10]:
+        print(f"  frame {k} failed: {err}")
+    return EXIT_OK
+
+
+def _cmd_postprocess(args: argparse.Namespace) -> int:
+    from .dataset import parse_frame_range
+    from .pipeline import load_dataset_config, rerun_postprocess
+
+    frames = None
+    if args.frames:
+        frames = parse_frame_range(args.frames, load_dataset_config(args.data).dataset.frames)
+    n, _ = rerun_postprocess(args.data, args.overrides, frames, progress=not args.no_progress)
+    print(f"post-processed {n} frames of {args.data} with {' '.join(args.overrides) or 'the recorded settings'}")
+    return EXIT_OK
+
+
+def _cmd_preview(args: argparse.Namespace) -> int:
+    from .dataset import parse_frame_range
+    from .pipeline import load_dataset_config
+    from .preview import write_contact_sheet
+
+    frames = parse_frame_range(args.frames, load_dataset_config(args.data).dataset.frames)
+    path = write_contact_sheet(args.data, frames, Path(args.out) if args.out else None, cols=args.cols)
+    print(f"wrote {path}")
+    return EXIT_OK
+
+
+COMMANDS = {
+    "sample": _cmd_sample,
+    "render": _cmd_render,
+    "merge": _cmd_merge,
+    "postprocess": _cmd_postprocess,
+    "preview": _cmd_preview,
+    "schema": _cmd_schema,
+    "check-config": _cmd_check_config,
+}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

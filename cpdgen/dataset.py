@@ -15,7 +15,7 @@ import yaml
 from . import __version__
 from .assets import AssetMeta, load_asset
 from .camera import CameraModel, camera_from_config
-from .config import Config, ConfigError, config_hash
+from .config import Config, ConfigError, config_hash, label_hash
 from .labels import DatasetLayout, atomic_write_text, frame_records, split_assignment, write_labels
 from .sampling import PoseSampler
 from .scenes import load_scene
@@ -88,6 +88,7 @@ def provenance(cfg: Config, command: str, extra: dict[str, Any] | None = None) -
         "git_revision": git_revision(),
         "command": command,
         "config_hash": config_hash(cfg),
+        "label_hash": label_hash(cfg),
         "config": cfg.to_dict(),
     }
     if extra:
@@ -103,14 +104,14 @@ def check_output_dir(out: Path, cfg: Config, force: bool) -> None:
             old = json.loads(prov.read_text())
         except (OSError, json.JSONDecodeError) as exc:
             raise ConfigError([(str(prov), "", f"cannot read the existing provenance file: {exc}")]) from None
-        if old.get("config_hash") != config_hash(cfg):
+        if old.get("label_hash") != label_hash(cfg):
             raise ConfigError(
                 [
                     (
                         str(out),
                         "",
-                        f"holds a dataset made from another config (hash {old.get('config_hash')}, this "
-                        f"config is {config_hash(cfg)}); nothing was written. Use another --out, or --force to "
+                        f"holds a dataset made from another config (label hash {old.get('label_hash')}, this "
+                        f"config is {label_hash(cfg)}); nothing was written. Use another --out, or --force to "
                         "overwrite its labels",
                     )
                 ]

@@ -4,7 +4,7 @@ Layouts (see ``docs/labels.md``)::
 
     speedplus:  <out>/camera.json
                 <out>/<domain>/<split>.json        [{filename, q_vbs2tango_true, r_Vo2To_vbs_true}, ...]
-                <out>/<domain>/images/img000001.jpg   <out>/<domain>/masks/img000001.png
+                <out>/<domain>/images/img000001.jpg   <out>/<domain>/masks/img000001.jpg (PNG content)
                 <out>/<domain>/metadata.jsonl      one JSON object per frame (all splits), sorted by frame
                 <out>/models/tangoPoints.mat       tango3Dpoints [3 x N], metres (+ keypoints.json/.csv)
     speed:      <out>/train.json test.json real.json real_test.json   [{filename, q_vbs2tango, r_Vo2To_vbs_true}]
@@ -110,11 +110,32 @@ class DatasetLayout:
     def mask_dir(self, split: str) -> Path:
         return self.root / self.domain / "masks" if self.layout == "speedplus" else self.root / "masks" / split
 
+    def part_mask_dir(self, split: str) -> Path:
+        return (
+            self.root / self.domain / "part_masks" if self.layout == "speedplus" else self.root / "part_masks" / split
+        )
+
     def image_path(self, split: str, filename: str) -> Path:
         return self.image_dir(split) / filename
 
     def mask_path(self, split: str, filename: str) -> Path:
-        return self.mask_dir(split) / (Path(filename).stem + ".png")
+        """Whole-target mask: the image's file name, lossless PNG content (0 / 255), as SPEED+ masks are read."""
+        return self.mask_dir(split) / filename
+
+    def part_mask_path(self, split: str, filename: str) -> Path:
+        """Per-part mask: the image's file name, lossless PNG content (0 background, 1..P parts, 255 Earth)."""
+        return self.part_mask_dir(split) / filename
+
+    @property
+    def work_dir(self) -> Path:
+        """Render bookkeeping: per-frame records, shard manifests, linear EXRs."""
+        return self.root / "render"
+
+    def record_path(self, filename: str) -> Path:
+        return self.work_dir / "records" / (Path(filename).stem + ".json")
+
+    def exr_path(self, filename: str) -> Path:
+        return self.work_dir / "exr" / (Path(filename).stem + ".exr")
 
     @property
     def pose_keys(self) -> tuple[str, str]:
