@@ -87,6 +87,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="PNG path (default <data>/preview.png)")
     p.add_argument("--cols", type=int, default=4)
 
+    p = sub.add_parser("verify", help="geometric checks of every label of a dataset")
+    p.add_argument("data", help="dataset folder")
+    p.add_argument("--min-iou", type=float, default=0.9, help="minimum mask/label silhouette IoU (default 0.9)")
+    p.add_argument("--report", help="JSON report path (default <data>/verify.json)")
+
     p = sub.add_parser("schema", help="print the config schema reference (Markdown)")
     p.add_argument("--out", help="write to this file instead of standard output")
 
@@ -226,7 +231,21 @@ def _cmd_preview(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _cmd_verify(args: argparse.Namespace) -> int:
+    import json
+
+    from .verify import verify_dataset
+
+    rep = verify_dataset(args.data, min_iou=args.min_iou)
+    print(rep.table())
+    path = Path(args.report) if args.report else Path(args.data) / "verify.json"
+    path.write_text(json.dumps(rep.to_dict(), indent=2) + "\n")
+    print(f"report: {path}")
+    return EXIT_OK if rep.ok else EXIT_FAIL
+
+
 COMMANDS = {
+    "verify": _cmd_verify,
     "sample": _cmd_sample,
     "render": _cmd_render,
     "merge": _cmd_merge,
