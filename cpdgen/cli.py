@@ -87,6 +87,39 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="PNG path (default <data>/preview.png)")
     p.add_argument("--cols", type=int, default=4)
 
+    p = sub.add_parser(
+        "launch",
+        help="render a dataset as Ray tasks (local cluster or an existing one), then merge",
+        description="Each shard is a Ray task that runs `cpdgen render --shard` in its own process (one Blender per "
+        "process, replaced every --frames-per-process frames); failed or killed processes are retried and resume.",
+    )
+    _add_config_args(p)
+    p.add_argument("--out", required=True, help="dataset folder on a filesystem every node sees")
+    p.add_argument("--shards", type=int, required=True)
+    p.add_argument("--ray-address", help="join a cluster ('auto' or host:port); default: start a local one")
+    p.add_argument("--workers", type=int, help="CPUs for a local cluster (default all)")
+    p.add_argument("--gpus-per-task", type=float, help="GPUs per shard task (default 1 when the cluster has GPUs)")
+    p.add_argument("--frames-per-process", type=int, default=50, help="recycle a render process after N frames")
+    p.add_argument("--attempts", type=int, default=3, help="tries per render process")
+    p.add_argument("--no-progress", action="store_true")
+
+    p = sub.add_parser("slurm", help="write a Slurm job-array script (task i renders shard i/n, then merge)")
+    _add_config_args(p)
+    p.add_argument("--out", required=True, help="dataset folder on the cluster's shared filesystem")
+    p.add_argument("--shards", type=int, required=True)
+    p.add_argument("--gpus-per-task", type=int, default=0)
+    p.add_argument("--cpus-per-task", type=int, default=8)
+    p.add_argument("--mem", default="16G")
+    p.add_argument("--time", default="12:00:00", help="time limit per task")
+    p.add_argument("--partition")
+    p.add_argument("--max-parallel", type=int, help="at most this many tasks at once (%%N)")
+    p.add_argument("--setup", default="", help="shell line run first in every task (e.g. 'source venv/bin/activate')")
+    p.add_argument("--cpdgen", default="cpdgen", help="the cpdgen executable on the nodes")
+
+    p = sub.add_parser("status", help="done / failed / missing frames per shard, and the time left")
+    p.add_argument("data", help="dataset folder")
+    p.add_argument("--workers", type=int, default=1, help="render processes working on the rest (for the ETA)")
+
     p = sub.add_parser("verify", help="geometric checks of every label of a dataset")
     p.add_argument("data", help="dataset folder")
     p.add_argument("--min-iou", type=float, default=0.9, help="minimum mask/label silhouette IoU (default 0.9)")
@@ -244,7 +277,86 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     return EXIT_OK if rep.ok else EXIT_FAIL
 
 
+def _cmd_launch(args: argparse.Namespace) -> int:
+    from .launch import launch_ray
+    from .pipeline import format_ranges
+
+    try:
+        res = launch_ray(
+            args.config,
+            args.out,
+            args.shards,
+            ray_address=args.ray_address,
+            num_workers=args.workers,
+            gpus_per_task=args.gpus_per_task,
+            frames_per_process=args.frames_per_process,
+            attempts=args.attempts,
+            overrides=args.overrides,
+            progress=not args.no_progress,
+        )
+    except RuntimeError as exc:
+        print(f"cpdgen launch: {exc}", file=sys.stderr)
+        return EXIT_FAIL
+    m = res["merge"]
+    bad = [r for r in res["shards"] if not r.get("ok")]
+    print(
+        f"{len(res['shards'])} shards in {res['wall_seconds']:.1f} s: {len(m.done)} frames done"
+        + (f", missing {format_ranges(m.missing)}" if m.missing else "")
+        + f" -> {m.layout.root}"
+    )
+    return EXIT_FAIL if bad or m.missing else EXIT_OK
+
+
+def _cmd_slurm(args: argparse.Namespace) -> int:
+    from .config import load_config
+    from .launch import slurm_script
+
+    load_config(args.config, args.overrides)  # validate before writing a script
+    (Path(args.out) / "slurm").mkdir(parents=True, exist_ok=True)  # Slurm opens the log files before the task runs
+    sys.stdout.write(
+        slurm_script(
+            args.config,
+            args.out,
+            args.shards,
+            gpus_per_task=args.gpus_per_task,
+            cpus_per_task=args.cpus_per_task,
+            mem=args.mem,
+            time_limit=args.time,
+            partition=args.partition,
+            overrides=args.overrides,
+            setup=args.setup,
+            cpdgen=args.cpdgen,
+            max_parallel=args.max_parallel,
+        )
+    )
+    return EXIT_OK
+
+
+def _cmd_status(args: argparse.Namespace) -> int:
+    from .launch import dataset_status
+
+    st = dataset_status(args.data, workers=args.workers)
+    print(f"{'shard':<24} {'frames':>13} {'done':>6} {'failed':>6} {'missing':>7}  device  updated")
+    for s in st["shards"]:
+        print(
+            f"{s.name:<24} {s.frames.start:>6}:{s.frames.stop:<6} {s.done:>6} {s.failed:>6} {s.missing:>7}  "
+            f"{s.device or '-'}  {s.updated or '-'}"
+        )
+    eta = st["eta_seconds"]
+    eta_s = "unknown" if eta is None else f"{eta / 3600:.2f} h with {args.workers} worker(s)"
+    spf = st["seconds_per_frame"]
+    print(
+        f"total {st['frames']} frames: {st['done']} done, {st['failed']} failed, {st['missing']} missing "
+        f"({st['not_in_any_shard']} in no shard yet); {'-' if spf is None else f'{spf:.2f}'} s/frame; "
+        f"time left {eta_s}"
+    )
+    return EXIT_OK
+
+
 COMMANDS = {
+    "launch": _cmd_launch,
+    "slurm": _cmd_slurm,
+    "status": _cmd_status,
     "verify": _cmd_verify,
     "sample": _cmd_sample,
     "render": _cmd_render,

@@ -261,6 +261,7 @@ class ShardRenderer:
                 self._write_manifest(man)
                 report.rss_mib.append(_rss_mib())
                 bar.update(1)
+                _maybe_inject_kill(len(report.rendered))
             bar.close()
         finally:
             close = getattr(backend, "close", None)
@@ -322,6 +323,23 @@ class ShardRenderer:
             "backend_info": {k: v for k, v in result.info.items() if k in ("device", "bpy_version", "variant")},
         }
         return entry, float(result.render_seconds)
+
+
+def _maybe_inject_kill(rendered: int) -> None:
+    """Fault injection for the kill-and-resume tests: ``CPDGEN_FAULT_KILL_AFTER=N`` and ``CPDGEN_FAULT_MARKER=path``
+    make the first process that has rendered N frames create the marker and SIGKILL itself (no clean-up runs)."""
+    n = os.environ.get("CPDGEN_FAULT_KILL_AFTER")
+    marker = os.environ.get("CPDGEN_FAULT_MARKER")
+    if not n or not marker or rendered < int(n):
+        return
+    try:
+        fd = os.open(marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+    except FileExistsError:
+        return
+    os.close(fd)
+    import signal
+
+    os.kill(os.getpid(), signal.SIGKILL)
 
 
 def _jsonable(v: Any) -> bool:
