@@ -120,6 +120,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("data", help="dataset folder")
     p.add_argument("--workers", type=int, default=1, help="render processes working on the rest (for the ETA)")
 
+    p = sub.add_parser("export", help="write the labels in other trainers' formats (COCO, YOLO-pose, BOP, SLAB)")
+    p.add_argument("data", help="dataset folder")
+    p.add_argument("--format", required=True, choices=("coco", "yolo-pose", "bop", "slab-krn", "slab-spnv2", "all"))
+    p.add_argument("--out", help="output folder (default <data>/export/<format>)")
+    p.add_argument("--copy", action="store_true", help="copy images instead of linking them")
+    p.add_argument("--depth-scale", type=float, help="BOP depth scale, mm per unit (default: smallest that fits)")
+
+    p = sub.add_parser("stats", help="HTML report and PNG plots of what a dataset contains")
+    p.add_argument("data", help="dataset folder")
+    p.add_argument("--out", help="report folder (default <data>/report)")
+
     p = sub.add_parser("verify", help="geometric checks of every label of a dataset")
     p.add_argument("data", help="dataset folder")
     p.add_argument("--min-iou", type=float, default=0.9, help="minimum mask/label silhouette IoU (default 0.9)")
@@ -353,7 +364,26 @@ def _cmd_status(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _cmd_export(args: argparse.Namespace) -> int:
+    from .export import export_dataset
+
+    opts = {"depth_scale": args.depth_scale} if args.depth_scale else {}
+    path = export_dataset(args.data, args.format, args.out, copy=args.copy, **opts)
+    print(f"wrote {args.format} -> {path}")
+    return EXIT_OK
+
+
+def _cmd_stats(args: argparse.Namespace) -> int:
+    from .report import write_report
+
+    path = write_report(args.data, args.out)
+    print(f"wrote {path}")
+    return EXIT_OK
+
+
 COMMANDS = {
+    "export": _cmd_export,
+    "stats": _cmd_stats,
     "launch": _cmd_launch,
     "slurm": _cmd_slurm,
     "status": _cmd_status,

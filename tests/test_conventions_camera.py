@@ -74,9 +74,14 @@ def test_projection_equals_speed_formula_and_opencv(q, p, dist, ox, oy):
     p_cam = (dcm_from_speed_quat(q).T @ pts.T).T + t
     uv_speed = (SPEED.K @ (p_cam / p_cam[:, 2:3]).T).T[:, :2]
     np.testing.assert_allclose(SPEED.project(pts, R, t), uv_speed, atol=1e-6, rtol=0)
-    rvec, _ = cv2.Rodrigues(R)
-    uv_cv, _ = cv2.projectPoints(pts, rvec, t, SPEEDPLUS.K, SPEEDPLUS.dist)
+    # OpenCV's projection (distortion, K) on the camera-frame points ...
+    uv_cv, _ = cv2.projectPoints(p_cam, np.zeros(3), np.zeros(3), SPEEDPLUS.K, SPEEDPLUS.dist)
     np.testing.assert_allclose(SPEEDPLUS.project(pts, R, t), uv_cv[:, 0, :], atol=1e-6, rtol=0)
+    # ... and with the pose as a Rodrigues vector, away from 180 deg where cv2.Rodrigues loses digits
+    rvec, _ = cv2.Rodrigues(R)
+    if np.linalg.norm(rvec) < 3.0:
+        uv_cv, _ = cv2.projectPoints(pts, rvec, t, SPEEDPLUS.K, SPEEDPLUS.dist)
+        np.testing.assert_allclose(SPEEDPLUS.project(pts, R, t), uv_cv[:, 0, :], atol=1e-6, rtol=0)
 
 
 def test_batched_projection_equals_single():

@@ -1,0 +1,443 @@
+"""Exports (COCO keypoints, YOLO-pose, BOP, SLAB CSVs) of a tiny rendered dataset and of a labels-only one, read
+back with the real libraries (pycocotools, jsonschema) and cross-checked against the SPEED+ labels."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+import yaml
+from analytic_backend import AnalyticBackend
+from scipy.io import loadmat
+
+from cpdgen.assets import load_asset
+from cpdgen.config import load_config
+from cpdgen.conventions import rotation_from_speed_quat
+from cpdgen.dataset import sample_dataset
+from cpdgen.export import FORMATS, ExportSource, export_dataset, skeleton_edges, validate_bop
+from cpdgen.export.bop import choose_depth_scale
+from cpdgen.export.coco import encode_rle
+from cpdgen.export.common import model_mesh, nice_ceil, read_ply_vertices
+from cpdgen.export.slab import attitude_bins, super_fibonacci_quaternions
+from cpdgen.exr import read_render_exr
+from cpdgen.pipeline import ShardRenderer, merge
+
+mask_util = pytest.importorskip("pycocotools.mask")
+pytest.importorskip("jsonschema")
+from pycocotools.coco import COCO  # noqa: E402
+from pycocotools.cocoeval import COCOeval  # noqa: E402
+
+N_FRAMES = 8
+OVR = [f"dataset.frames={N_FRAMES}", "camera.width=160", "camera.height=100", "camera.pixel_pitch_um=70.32"]
+
+
+def _factory(name, cfg, asset, scene):
+    return AnalyticBackend(asset)
+
+
+@pytest.fixture(scope="module")
+def rendered(root, tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("rendered") / "ds"
+    cfg = load_config(root / "configs/demo.yaml", OVR)
+    rep = ShardRenderer(cfg, out, range(N_FRAMES), progress=False, backend_factory=_factory).run()
+    assert not rep.failed
+    assert merge(out).missing == []
+    return out
+
+
+@pytest.fixture(scope="module")
+def labels_only(root, tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("labels") / "ds"
+    sample_dataset(load_config(root / "configs/demo.yaml", OVR), out)
+    return out
+
+
+@pytest.fixture(scope="module")
+def exported(rendered) -> Path:
+    return export_dataset(rendered, "all")
+
+
+def _meta(root: Path) -> dict[str, dict]:
+    recs = [json.loads(x) for x in (root / "synthetic/metadata.jsonl").read_text().splitlines()]
+    return {r["filename"]: r for r in recs}
+
+
+def _quiet(fn, *a):
+    with contextlib.redirect_stdout(io.StringIO()):
+        return fn(*a)
+
+
+def _coco_ap(path: Path, n_kp: int) -> float:
+    gt = _quiet(COCO, str(path))
+    dts = [
+        {"image_id": a["image_id"], "category_id": 1, "keypoints": a["keypoints"], "score": 1.0}
+        for a in gt.dataset["annotations"]
+    ]
+    dt = _quiet(gt.loadRes, dts)
+    ev = COCOeval(gt, dt, "keypoints")
+    ev.params.kpt_oks_sigmas = np.full(n_kp, 0.025)
+    _quiet(ev.evaluate)
+    _quiet(ev.accumulate)
+    _quiet(ev.summarize)
+    return float(ev.stats[0])
+
+
+# ---------------------------------------------------------------------------------------------------- units
+def test_rle_matches_pycocotools():
+    rng = np.random.default_rng(3)
+    masks = [np.zeros((7, 5), bool), np.ones((4, 6), bool), rng.random((37, 53)) > 0.5, rng.random((64, 80)) > 0.97]
+    m = np.zeros((40, 30), bool)
+    m[0, 0] = m[5:30, 3:27] = True
+    masks.append(m)
+    for m in masks:
+        ref = mask_util.encode(np.asfortranarray(m.astype(np.uint8)))
+        ours = encode_rle(m)
+        assert ours["counts"] == ref["counts"].decode() and ours["size"] == list(ref["size"])
+        unc = encode_rle(m, compressed=False)
+        back = mask_util.decode(mask_util.frPyObjects(unc, *m.shape))
+        assert np.array_equal(back.astype(bool), m)
+        assert sum(unc["counts"]) == m.size
+
+
+def test_skeleton_edges_from_geometry():
+    cosmo = load_asset("cosmo")
+    e = skeleton_edges(cosmo)
+    names = cosmo.keypoint_names
+    body = [x for x in e if names[x[0]].startswith("body") and names[x[1]].startswith("body")]
+    sar = [x for x in e if names[x[0]].startswith("sar") and names[x[1]].startswith("sar")]
+    assert len(body) == 12 and len(sar) == 4  # box edges, panel sides (no diagonals)
+    assert (names.index("panel_py_tip_mz"), names.index("panel_py_tip_pz")) in e
+    tango = load_asset("tango")
+    used = {i for x in skeleton_edges(tango) for i in x}
+    assert used == set(range(len(tango.keypoints)))  # antenna tips joined to their nearest neighbour
+
+
+def test_depth_scale_choice():
+    assert nice_ceil(1.131) == 2.0 and nice_ceil(2.0) == 2.0 and nice_ceil(0.07) == 0.1 and nice_ceil(3) == 5.0
+    assert choose_depth_scale(74.12) == 2.0  # 1 mm overflows at 65.535 m
+    assert choose_depth_scale(6.0) == 0.1
+    assert choose_depth_scale(65.0) == 1.0
+
+
+def test_attitude_classes_and_bins():
+    q = super_fibonacci_quaternions(500)
+    assert q.shape == (500, 4) and np.allclose(np.linalg.norm(q, axis=1), 1) and (q[:, 0] >= 0).all()
+    idx, w = attitude_bins(q[17], q, 5)
+    assert idx[0] == 17 and abs(w.sum() - 1) < 1e-12 and w[0] == w.max()
+
+
+def test_export_dataset_arguments(labels_only, tmp_path):
+    assert set(FORMATS) == {"coco", "yolo-pose", "bop", "slab-krn", "slab-spnv2", "all"}
+    with pytest.raises(ValueError, match="expected one of"):
+        export_dataset(labels_only, "voc")
+    with pytest.raises(ValueError, match="depth_scale"):
+        export_dataset(labels_only, "coco", depth_scale=1.0)
+    with pytest.raises(Exception, match="not a cpdgen dataset"):
+        export_dataset(tmp_path, "coco")
+    assert export_dataset(labels_only, "coco", tmp_path / "c") == tmp_path / "c"
+
+
+# ---------------------------------------------------------------------------------------------------- COCO
+def test_coco_rendered(rendered, exported):
+    meta = _meta(rendered)
+    src = ExportSource.load(rendered)
+    n_kp = src.num_keypoints
+    assert (exported / "coco").is_dir() and exported == rendered / "export"
+    total = 0
+    for split in ("train", "validation"):
+        path = exported / "coco/annotations" / f"keypoints_{split}.json"
+        coco = _quiet(COCO, str(path))
+        doc = coco.dataset
+        assert doc["info"]["bbox_source"] == "mask"
+        cat = doc["categories"][0]
+        assert cat["keypoints"] == src.asset.keypoint_names and len(cat["kpt_oks_sigmas"]) == n_kp
+        assert all(1 <= a <= n_kp and 1 <= b <= n_kp for a, b in cat["skeleton"])
+        for img in doc["images"]:
+            rec = meta[img["file_name"]]
+            assert rec["split"] == split and img["id"] == rec["frame_index"] + 1
+            assert (exported / "coco/images" / split / img["file_name"]).resolve() == (
+                rendered / "synthetic/images" / img["file_name"]
+            ).resolve()
+            (ann,) = coco.loadAnns(coco.getAnnIds(imgIds=[img["id"]]))
+            kp = np.array(ann["keypoints"], dtype=np.float64).reshape(-1, 3)
+            ref = np.array(rec["keypoints_px"])
+            vis = np.array(rec["pixels"]["keypoints_visible"])
+            inf = np.array(rec["keypoints_in_frame"])
+            assert np.array_equal(kp[:, 2], np.where(inf, np.where(vis, 2, 1), 0))
+            assert np.abs(kp[inf, :2] - ref[inf]).max() < 1e-6
+            assert (kp[~inf] == 0).all() and ann["num_keypoints"] == int(inf.sum())
+            mask = cv2.imread(str(rendered / "synthetic/masks" / img["file_name"]), cv2.IMREAD_UNCHANGED) > 0
+            decoded = coco.annToMask(ann).astype(bool)
+            assert np.array_equal(decoded, mask) and ann["area"] == mask.sum() == rec["pixels"]["mask_pixels"]
+            assert np.allclose(ann["bbox"], mask_util.toBbox(ann["segmentation"]))
+            x0, y0, x1, y1 = rec["pixels"]["bbox_mask_xyxy"]  # OpenCV extents -> COCO area convention (+0.5)
+            assert np.allclose(ann["bbox"], [x0 + 0.5, y0 + 0.5, x1 - x0, y1 - y0])
+            assert ann["q_vbs2tango"] == rec["q_vbs2tango"]
+            total += 1
+        assert _coco_ap(path, n_kp) == pytest.approx(1.0)
+    assert total == N_FRAMES
+
+
+def test_coco_labels_only(labels_only, tmp_path):
+    out = export_dataset(labels_only, "coco", tmp_path / "coco")
+    meta = _meta(labels_only)
+    path = out / "annotations/keypoints_train.json"
+    doc = json.loads(path.read_text())
+    assert doc["info"]["bbox_source"] == "keypoints" and "labels-only" in doc["info"]["visibility_source"]
+    for ann, img in zip(doc["annotations"], doc["images"]):
+        rec = meta[img["file_name"]]
+        kp = np.array(ann["keypoints"]).reshape(-1, 3)
+        inf = np.array(rec["keypoints_in_frame"])
+        assert np.array_equal(kp[:, 2], np.where(inf, 2, 0))
+        assert np.abs(kp[inf, :2] - np.array(rec["keypoints_px"])[inf]).max() < 1e-6
+        x0, y0, x1, y1 = rec["bbox_keypoints_xyxy"]
+        assert np.allclose(ann["bbox"], [x0 + 0.5, y0 + 0.5, x1 - x0, y1 - y0])
+        assert ann["segmentation"] == []
+    assert not list((out / "images").rglob("*.jpg"))
+    assert _coco_ap(path, len(load_asset("cosmo").keypoints)) == pytest.approx(1.0)
+
+
+# ---------------------------------------------------------------------------------------------------- YOLO
+def test_yolo_pose(rendered, exported):
+    meta = _meta(rendered)
+    out = exported / "yolo-pose"
+    doc = yaml.safe_load((out / "dataset.yaml").read_text())
+    n_kp = len(load_asset("cosmo").keypoints)
+    assert doc["kpt_shape"] == [n_kp, 3] and doc["flip_idx"] == list(range(n_kp))
+    assert doc["train"] == "images/train" and doc["val"] == "images/validation" and doc["names"] == {0: "cosmo"}
+    assert Path(doc["path"]) == out.resolve()
+    coco = {
+        a["image_id"]: a
+        for s in ("train", "validation")
+        for a in json.loads((exported / f"coco/annotations/keypoints_{s}.json").read_text())["annotations"]
+    }
+    W, H = 160, 100
+    n = 0
+    for split in ("train", "validation"):
+        for lbl in sorted((out / "labels" / split).glob("*.txt")):
+            rec = meta[lbl.stem + ".jpg"]
+            assert rec["split"] == split
+            img = out / "images" / split / (lbl.stem + ".jpg")
+            assert img.is_symlink() and img.resolve() == (rendered / "synthetic/images" / img.name).resolve()
+            (row,) = [np.array(line.split(), dtype=np.float64) for line in lbl.read_text().splitlines()]
+            assert row.shape == (5 + 3 * n_kp,) and row[0] == 0 and (row >= 0).all()
+            kp = row[5:].reshape(-1, 3)
+            assert (row[1:5] <= 1).all() and (kp[:, :2] <= 1).all()  # what Ultralytics' verify_image_label checks
+            cx, cy, w, h = row[1:5] * [W, H, W, H]
+            assert np.allclose([cx - w / 2, cy - h / 2, w, h], coco[rec["frame_index"] + 1]["bbox"], atol=1e-9)
+            ref = np.array(rec["keypoints_px"])
+            inf = np.array(rec["keypoints_in_frame"])
+            vis = np.array(rec["pixels"]["keypoints_visible"])
+            assert np.array_equal(kp[:, 2], np.where(inf, np.where(vis, 2, 1), 0))
+            inside = inf & (ref >= 0).all(axis=1)  # keypoints within 0.5 px of the top/left border are clipped to 0
+            assert np.abs(kp[inside, :2] * [W, H] - ref[inside]).max() < 1e-6
+            assert (kp[~inf] == 0).all()
+            n += 1
+    assert n == N_FRAMES
+
+
+def test_yolo_copy(rendered, tmp_path):
+    out = export_dataset(rendered, "yolo-pose", tmp_path / "y", copy=True)
+    imgs = list((out / "images").rglob("*.jpg"))
+    assert len(imgs) == N_FRAMES and not any(p.is_symlink() for p in imgs)
+
+
+# ---------------------------------------------------------------------------------------------------- BOP
+def test_bop(rendered, exported):
+    out = exported / "bop"
+    assert validate_bop(out) == []
+    meta = _meta(rendered)
+    src = ExportSource.load(rendered)
+    cam = json.loads((out / "camera.json").read_text())
+    ds = cam["depth_scale"]
+    assert ds == 2.0 and ds * 65535 >= (70.0 + src.asset.bounding_radius_m) * 1000
+    info = json.loads((out / "export_info.json").read_text())
+    assert info["depth_scale"] == ds
+    # model: millimetres, exact
+    v_m, f, _ = model_mesh(src.asset)
+    assert np.array_equal(read_ply_vertices(out / "models/obj_000001.ply"), v_m * 1000.0)
+    mi = json.loads((out / "models/models_info.json").read_text())["1"]
+    assert mi["min_x"] == pytest.approx(v_m[:, 0].min() * 1000) and mi["size_z"] == pytest.approx(
+        np.ptp(v_m[:, 2]) * 1e3
+    )
+    assert mi["diameter"] <= 2000 * src.asset.bounding_radius_m
+    import trimesh
+
+    tm = trimesh.load(out / "models/obj_000001.ply", process=False)
+    assert len(tm.faces) == len(f)
+    n = 0
+    for split in ("train", "validation"):
+        scene = out / split / "000000"
+        gt = json.loads((scene / "scene_gt.json").read_text())
+        sc = json.loads((scene / "scene_camera.json").read_text())
+        gi = json.loads((scene / "scene_gt_info.json").read_text())
+        for key, (g,) in gt.items():
+            im_id = int(key)
+            rec = next(r for r in meta.values() if r["frame_index"] == im_id)
+            assert rec["split"] == split
+            R = np.array(g["cam_R_m2c"]).reshape(3, 3)
+            assert np.allclose(R, rotation_from_speed_quat(np.array(rec["q_vbs2tango"])), atol=1e-15)
+            assert g["cam_t_m2c"] == [x * 1000.0 for x in rec["r_Vo2To_vbs_true"]]
+            assert np.allclose(np.array(g["cam_t_m2c"]) / 1000, rec["r_Vo2To_vbs_true"], rtol=1e-15, atol=0)
+            assert sc[key]["cam_K"] == np.array(src.camera.K).reshape(-1).tolist() and sc[key]["depth_scale"] == ds
+            # depth round trip within depth_scale / 2 on the target, 0 elsewhere
+            exr = read_render_exr(rendered / "render/exr" / rec["filename"].replace(".jpg", ".exr"))
+            d = cv2.imread(str(scene / f"depth/{im_id:06d}.png"), cv2.IMREAD_UNCHANGED)
+            assert d.dtype == np.uint16 and d.shape == (100, 160)
+            tgt = exr.target_mask()
+            assert (d[~tgt] == 0).all() and (d[tgt] > 0).all()
+            assert np.abs(d[tgt] * ds - exr.depth[tgt].astype(np.float64) * 1000).max() <= ds / 2 + 1e-6
+            mv = cv2.imread(str(scene / f"mask_visib/{im_id:06d}_000000.png"), cv2.IMREAD_UNCHANGED) > 0
+            assert np.array_equal(mv, tgt)
+            gray = cv2.imread(str(scene / f"gray/{im_id:06d}.png"), cv2.IMREAD_UNCHANGED)
+            src_img = cv2.imread(str(rendered / "synthetic/images" / rec["filename"]), cv2.IMREAD_GRAYSCALE)
+            assert gray.ndim == 2 and np.array_equal(gray, src_img)
+            (inf,) = gi[key]
+            pix = rec["pixels"]
+            assert inf["px_count_visib"] == pix["mask_pixels"]
+            x0, y0, x1, y1 = pix["bbox_mask_xyxy"]
+            assert inf["bbox_visib"] == [round(x0 + 0.5), round(y0 + 0.5), round(x1 - x0 - 1), round(y1 - y0 - 1)]
+            if pix["visible_fraction"] is not None:
+                assert inf["visib_fract"] == pytest.approx(pix["visible_fraction"], abs=1e-12)
+            bo = inf["bbox_obj"]
+            bv = inf["bbox_visib"]
+            assert bo[0] <= bv[0] and bo[1] <= bv[1] and bo[0] + bo[2] >= bv[0] + bv[2]
+            assert inf["px_count_all"] >= inf["px_count_visib"] and inf["px_count_valid"] <= inf["px_count_visib"]
+            n += 1
+    assert n == N_FRAMES
+
+
+def test_bop_labels_only(labels_only, tmp_path):
+    out = export_dataset(labels_only, "bop", tmp_path / "bop", depth_scale=5.0)
+    assert validate_bop(out) == []
+    gi = json.loads((out / "train/000000/scene_gt_info.json").read_text())
+    assert all(v[0]["px_count_valid"] == 0 and v[0]["px_count_visib"] > 0 for v in gi.values())
+    assert json.loads((out / "camera.json").read_text())["depth_scale"] == 5.0
+    assert not (out / "train/000000/depth").exists() and not (out / "train/000000/gray").exists()
+    bad = json.loads((out / "train/000000/scene_gt.json").read_text())
+    next(iter(bad.values()))[0]["cam_t_m2c"] = [1, 2]
+    (out / "train/000000/scene_gt.json").write_text(json.dumps(bad))
+    assert any("cam_t_m2c" in e for e in validate_bop(out))
+
+
+# ---------------------------------------------------------------------------------------------------- SLAB
+def _csv(path: Path) -> list[list[str]]:
+    return [line.split(", ") for line in path.read_text().splitlines()]
+
+
+def test_slab_krn(rendered, exported):
+    meta = _meta(rendered)
+    out = exported / "slab-krn"
+    ds = out / "speedplus"
+    asset = load_asset("cosmo")
+    n_kp = len(asset.keypoints)
+    mat = loadmat(out / "models/tangoPoints.mat")
+    for var in ("tango3Dpoints", "tango3Dpoints_refined"):
+        assert mat[var].shape == (3, n_kp) and np.array_equal(mat[var].T, asset.keypoints_rest)
+    classes = loadmat(out / "models/attitudeClasses.mat")["qClass"]
+    assert classes.shape == (5000, 4)
+    assert json.loads((ds / "camera.json").read_text()) == json.loads((rendered / "camera.json").read_text())
+    n = 0
+    for split in ("train", "validation"):
+        krn = _csv(ds / "synthetic/splits_krn" / f"{split}.csv")
+        spn = _csv(ds / "synthetic/splits_spn" / f"{split}.csv")
+        labels = json.loads((ds / f"synthetic/{split}.json").read_text())
+        assert [e["filename"] for e in labels] == [Path(r[0]).name for r in krn]
+        for row, srow in zip(krn, spn):
+            assert len(row) == 12 + 2 * n_kp and row[0].startswith("synthetic/images/")
+            assert (ds / row[0]).resolve() == (rendered / row[0]).resolve()
+            rec = meta[Path(row[0]).name]
+            vals = np.array(row[1:], dtype=np.float64)
+            kp = np.array(rec["keypoints_px"])
+            assert np.array_equal(vals[:4], [kp[:, 0].min(), kp[:, 0].max(), kp[:, 1].min(), kp[:, 1].max()])
+            assert vals[4:8].tolist() == rec["q_vbs2tango"] and vals[8:11].tolist() == rec["r_Vo2To_vbs_true"]
+            assert np.array_equal(vals[11:].reshape(-1, 2), kp)
+            assert srow[:12] == row[:12] and len(srow) == 12 + 10
+            idx, w = attitude_bins(np.array(rec["q_vbs2tango"]), classes, 5)
+            assert [int(x) for x in srow[12:17]] == idx.tolist()
+            assert np.allclose(np.array(srow[17:], dtype=float), w, rtol=0, atol=1e-15)
+            n += 1
+    assert n == N_FRAMES
+
+
+def test_slab_spnv2(rendered, exported):
+    meta = _meta(rendered)
+    out = exported / "slab-spnv2"
+    dom = out / "speedplus/synthetic"
+    n_kp = len(load_asset("cosmo").keypoints)
+    src = ExportSource.load(rendered)
+    ply = read_ply_vertices(out / "models/tango.ply")
+    assert np.array_equal(ply / 1000, model_mesh(src.asset)[0])  # SPNv2's load_cad_model divides by 1000
+    assert loadmat(out / "models/tangoPoints.mat")["tango3Dpoints"].shape == (3, n_kp)
+    n = 0
+    for split in ("train", "validation"):
+        for row in _csv(dom / "labels" / f"{split}.csv"):
+            assert len(row) == 1 + 4 + 7 + 2 * (n_kp + 1)
+            rec = meta[row[0]]
+            vals = np.array(row[1:], dtype=np.float64)
+            mask = cv2.imread(str(rendered / "synthetic/masks" / row[0]), cv2.IMREAD_UNCHANGED) > 0
+            ys, xs = np.where(mask)
+            assert np.array_equal(vals[:4], [xs.min() / 160, ys.min() / 100, xs.max() / 160, ys.max() / 100])
+            assert vals[4:8].tolist() == rec["q_vbs2tango"] and vals[8:11].tolist() == rec["r_Vo2To_vbs_true"]
+            pts = vals[11:].reshape(-1, 2) * [160, 100]
+            assert np.abs(pts[1:] - np.array(rec["keypoints_px"])).max() < 1e-9
+            origin = src.camera.K @ np.array(rec["r_Vo2To_vbs_true"])
+            assert np.abs(pts[0] - origin[:2] / origin[2]).max() < 1e-9
+            small = cv2.imread(str(dom / "images_768x512_RGB" / row[0]), cv2.IMREAD_COLOR)
+            assert small.shape == (512, 768, 3)
+            m = cv2.imread(str(dom / "masks_192x128" / row[0]), cv2.IMREAD_GRAYSCALE)
+            assert m.shape == (128, 192) and m.max() == 255
+            assert (dom / "masks" / row[0].replace(".jpg", ".png")).is_symlink()
+            n += 1
+    assert n == N_FRAMES
+
+
+def test_slab_labels_only_boxes_from_keypoints(labels_only, tmp_path):
+    out = export_dataset(labels_only, "slab-spnv2", tmp_path / "s", resize=False)
+    for row in _csv(out / "speedplus/synthetic/labels/train.csv"):
+        vals = np.array(row[1:], dtype=np.float64)
+        pts = vals[11:].reshape(-1, 2)
+        assert np.array_equal(vals[:4], [pts[:, 0].min(), pts[:, 1].min(), pts[:, 0].max(), pts[:, 1].max()])
+    assert not (out / "speedplus/synthetic/images_768x512_RGB").exists()
+
+
+def test_distorted_colour_camera(root, tmp_path):
+    """A distorted camera and colour images: BOP rgb/, dist_coeffs kept, visib_fract consistent; COCO still AP 1."""
+    ovr = [
+        "dataset.frames=4",
+        "camera.width=160",
+        "camera.height=100",
+        "camera.pixel_pitch_um=70.32",
+        "camera.dist_coeffs=[-0.22, 0.51, -0.0007, -0.0002, -0.13]",
+        "postprocess.grayscale=false",
+        "target.asset=tango",
+        "pose.distance.min_m=6",
+        "pose.distance.mean_m=7",
+        "pose.distance.max_m=9",
+        "pose.distance.sigma_m=2",
+    ]
+    ds = tmp_path / "ds"
+    cfg = load_config(root / "configs/demo.yaml", ovr)
+    ShardRenderer(cfg, ds, range(4), progress=False, backend_factory=_factory).run()
+    merge(ds)
+    bop = export_dataset(ds, "bop")
+    assert validate_bop(bop) == []
+    cam = json.loads((bop / "camera.json").read_text())
+    assert cam["dist_coeffs"] == [-0.22, 0.51, -0.0007, -0.0002, -0.13] and cam["depth_scale"] == 0.2
+    meta = _meta(ds)
+    for split in ("train", "validation"):
+        gi = json.loads((bop / split / "000000/scene_gt_info.json").read_text())
+        for key, (inf,) in gi.items():
+            rec = next(r for r in meta.values() if r["frame_index"] == int(key))
+            rgb = cv2.imread(str(bop / split / f"000000/rgb/{int(key):06d}.png"), cv2.IMREAD_UNCHANGED)
+            assert rgb.shape == (100, 160, 3)
+            assert np.array_equal(rgb, cv2.imread(str(ds / "synthetic/images" / rec["filename"]), cv2.IMREAD_COLOR))
+            if rec["pixels"]["visible_fraction"] == 1.0:
+                assert inf["visib_fract"] > 0.97 and inf["bbox_obj"] == inf["bbox_visib"]
+    coco = export_dataset(ds, "coco")
+    assert _coco_ap(coco / "annotations/keypoints_train.json", 11) == pytest.approx(1.0)
