@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import re
 import types
 import typing
 from collections.abc import Callable, Mapping
@@ -20,6 +21,7 @@ __all__ = ["ConfigError", "build", "fld", "schema_markdown", "to_plain"]
 
 T = TypeVar("T")
 _MISSING = dataclasses.MISSING
+_YAML12_FLOAT = re.compile(r"^[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+$")
 
 
 class ConfigError(ValueError):
@@ -168,6 +170,8 @@ def _convert(value: Any, tp: Any, meta: Mapping[str, Any], key: str, errors: lis
             errors.append((key, f"got {_fmt(value)}; expected {_expected(tp, meta)}"))
             return None
     elif tp is float:
+        if isinstance(value, str) and _YAML12_FLOAT.match(value.strip()):
+            value = float(value)  # YAML 1.1 reads 2.0e5 (no exponent sign) as a string; YAML 1.2 and users do not
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             errors.append((key, f"got {_fmt(value)}; expected {_expected(tp, meta)}"))
             return None

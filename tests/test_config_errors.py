@@ -204,3 +204,9 @@ def test_overrides_apply(root):
         ],
     )
     assert cfg.dataset.frames == 500 and cfg.render.samples == 32 and cfg.pose.distance.mean_m == 40.0
+
+
+def test_exponent_floats_without_sign_are_numbers(root):
+    """PyYAML (YAML 1.1) reads `2.0e5` as a string; cpdgen reads it as the number it is."""
+    cfg = load_config(root / "configs/demo.yaml", ["illumination.irradiance_w_m2=1.361e3"])
+    assert cfg.illumination.irradiance_w_m2 == 1361.0
