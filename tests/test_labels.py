@@ -148,3 +148,15 @@ def test_output_dir_from_another_config_is_refused(root, tmp_path, capsys):
     assert (tmp_path / "synthetic/metadata.jsonl").read_bytes() == before
     assert main(["sample", cfg, "--out", str(tmp_path), "--set", "dataset.seed=8", "--force"]) == 0
     assert (tmp_path / "synthetic/metadata.jsonl").read_bytes() != before
+
+
+def test_atomic_writes_have_normal_permissions(tmp_path):
+    import os
+
+    from cpdgen.labels import atomic_write_text
+
+    atomic_write_text(tmp_path / "a.txt", "x")
+    mask = os.umask(0o022)
+    os.umask(mask)
+    assert (tmp_path / "a.txt").stat().st_mode & 0o777 == 0o666 & ~mask
+    assert not list(tmp_path.glob(".*.tmp"))
