@@ -69,6 +69,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("merge", help="build the final label files from all shards of a dataset")
     p.add_argument("data", help="dataset folder")
+    p.add_argument("--checksums", action="store_true", help="re-hash every file (slow) instead of checking sizes")
 
     p = sub.add_parser(
         "postprocess",
@@ -243,7 +244,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
 def _cmd_merge(args: argparse.Namespace) -> int:
     from .pipeline import format_ranges, merge
 
-    m = merge(args.data)
+    m = merge(args.data, checksums=args.checksums)
     print(f"merged {len(m.done)} frames from {m.shards} shard manifests -> {m.layout.root}")
     if m.missing:
         print(f"missing {len(m.missing)} frames: {format_ranges(m.missing)}")

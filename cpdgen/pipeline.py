@@ -107,15 +107,26 @@ def load_dataset_config(root: str | Path) -> Config:
     return parse_config(prov["config"], str(prov_path))
 
 
-def record_is_done(layout: DatasetLayout, record_path: Path) -> dict[str, Any] | None:
-    """The frame record if the frame is complete (all its files present with matching checksums), else None."""
+def record_is_done(layout: DatasetLayout, record_path: Path, checksums: bool = False) -> dict[str, Any] | None:
+    """The frame record if the frame is complete, else None.
+
+    Complete: the record parses and every file it lists exists with the recorded size (``checksums=True``: and the
+    recorded SHA-256, which reads every byte: slow for the EXRs of a large dataset).
+    """
     try:
         rec = json.loads(record_path.read_text())
     except (FileNotFoundError, json.JSONDecodeError):
         return None
+    sizes = rec.get("sizes", {})
     for rel, digest in rec.get("files", {}).items():
         p = layout.root / rel
-        if not p.is_file() or _sha256(p) != digest:
+        try:
+            size = p.stat().st_size
+        except FileNotFoundError:
+            return None
+        if rel in sizes and size != sizes[rel]:
+            return None
+        if checksums and _sha256(p) != digest:
             return None
     return rec
 
@@ -283,9 +294,12 @@ class ShardRenderer:
         name, split = rec["filename"], rec["split"]
         files: dict[str, str] = {}
 
+        sizes: dict[str, int] = {}
+
         def put(path: Path, data: bytes) -> None:
             atomic_write_bytes(path, data)
-            files[str(path.relative_to(layout.root))] = hashlib.sha256(data).hexdigest()
+            rel = str(path.relative_to(layout.root))
+            files[rel], sizes[rel] = hashlib.sha256(data).hexdigest(), len(data)
 
         if cfg.output.keep_exr:
             exr = layout.exr_path(name)
@@ -293,7 +307,8 @@ class ShardRenderer:
             tmp = exr.with_name(f".{exr.name}.tmp")
             write_render_exr(tmp, result)
             os.replace(tmp, exr)
-            files[str(exr.relative_to(layout.root))] = _sha256(exr)
+            rel = str(exr.relative_to(layout.root))
+            files[rel], sizes[rel] = _sha256(exr), exr.stat().st_size
         img = postprocess(result.color, cfg.postprocess, frame_generator(cfg.dataset.seed, spec.index, "postprocess"))
         put(layout.image_path(split, name), encode_image(img, cfg.output.image_format, cfg.postprocess.jpeg_quality))
         if cfg.output.write_masks:
@@ -314,11 +329,13 @@ class ShardRenderer:
             "render": render_info,
             "postprocess": postprocess_params(cfg.postprocess),
             "files": files,
+            "sizes": sizes,
         }
         atomic_write_text(layout.record_path(name), json.dumps(full, separators=(",", ":"), allow_nan=False) + "\n")
         entry = {
             "status": "done",
             "files": files,
+            "sizes": sizes,
             "render_seconds": float(result.render_seconds),
             "backend_info": {k: v for k, v in result.info.items() if k in ("device", "bpy_version", "variant")},
         }
@@ -393,11 +410,12 @@ class MergeReport:
     layout: DatasetLayout
 
 
-def merge(root: str | Path) -> MergeReport:
+def merge(root: str | Path, checksums: bool = False) -> MergeReport:
     """Build the final SPEED+/SPEED label files from the frame records of every shard.
 
     Labels are written only for frames that have their image (a complete record); the missing frames are
     reported. Shard manifests made from a config with different labels are refused (ConfigError naming them).
+    Frames count as complete when their files have the recorded sizes; ``checksums=True`` also re-hashes them.
     """
     root = Path(root)
     cfg = load_dataset_config(root)
@@ -425,7 +443,7 @@ def merge(root: str | Path) -> MergeReport:
     plan = DatasetPlan.from_config(cfg)
     records = []
     for k in range(cfg.dataset.frames):
-        rec = record_is_done(layout, layout.record_path(_name(k, cfg)))
+        rec = record_is_done(layout, layout.record_path(_name(k, cfg)), checksums)
         if rec is not None:
             records.append(rec)
     done = [r["frame_index"] for r in records]
@@ -433,6 +451,7 @@ def merge(root: str | Path) -> MergeReport:
     missing = [k for k in range(cfg.dataset.frames) if k not in done_set]
     for r in records:  # records keep their files/render info; the metadata lines keep everything but 'files'
         r.pop("files", None)
+        r.pop("sizes", None)
     write_labels(root, cfg, plan.camera, plan.asset, records, plan.split_names)
     summary = {
         "merged": _now(),
@@ -497,6 +516,7 @@ def rerun_postprocess(
         ip = layout.image_path(rec["split"], rec["filename"])
         atomic_write_bytes(ip, data_b)
         rec["files"][str(ip.relative_to(root))] = hashlib.sha256(data_b).hexdigest()
+        rec.setdefault("sizes", {})[str(ip.relative_to(root))] = len(data_b)
         rec["postprocess"] = params
         atomic_write_text(rp, json.dumps(rec, separators=(",", ":"), allow_nan=False) + "\n")
         bar.update(1)
@@ -513,6 +533,7 @@ def rerun_postprocess(
         for k, e in man.get("frames", {}).items():
             rp = layout.record_path(_name(int(k), cfg))
             if e.get("status") == "done" and rp.is_file():
-                e["files"] = json.loads(rp.read_text())["files"]
+                r = json.loads(rp.read_text())
+                e["files"], e["sizes"] = r["files"], r.get("sizes", {})
         atomic_write_text(mp, json.dumps(man, indent=1) + "\n")
     return len(todo), cfg

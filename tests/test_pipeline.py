@@ -156,3 +156,13 @@ def test_postprocess_rerun(cfg, tmp_path, capsys):
     assert merge(tmp_path).missing == []  # checksums updated: frames still complete
     assert main(["postprocess", str(tmp_path), "--set", "render.samples=3"]) == 2
     assert "only postprocess.* settings" in capsys.readouterr().err
+
+
+def test_merge_with_checksums_catches_same_size_corruption(cfg, tmp_path):
+    ShardRenderer(cfg, tmp_path, range(12), progress=False, backend_factory=_factory()).run()
+    img = tmp_path / "synthetic/images/img000002.jpg"
+    data = bytearray(img.read_bytes())
+    data[-10] ^= 0xFF  # same size, different content
+    img.write_bytes(bytes(data))
+    assert merge(tmp_path).missing == []
+    assert merge(tmp_path, checksums=True).missing == [1]
