@@ -24,6 +24,12 @@ class AtmosphereMeta:
     thickness_km: float = fld(60.0, gt=0, le=1000, units="km", doc="Shell thickness above the surface.")
     scale_height_km: float = fld(8.0, gt=0, le=100, units="km", doc="Density scale height.")
     density: float = fld(1.0, ge=0, le=100, doc="Density multiplier at the surface.")
+    layers: int = fld(
+        4, ge=1, le=32, doc="Nested homogeneous shells approximating the exponential profile (quality `high`)."
+    )
+    limb_strength: float = fld(
+        1.0, ge=0, le=10, doc="Opacity of the limb-glow shell at grazing angles (quality `standard`)."
+    )
 
 
 @dataclass(frozen=True)

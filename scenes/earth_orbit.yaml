@@ -6,4 +6,4 @@ description: Target in low Earth orbit with the Earth, clouds and atmosphere
 earth: true
 clouds: true
 cloud_altitude_km: 10.0
-atmosphere: {thickness_km: 60.0, scale_height_km: 8.0, density: 1.0}
+atmosphere: {thickness_km: 60.0, scale_height_km: 8.0, density: 1.0, layers: 4, limb_strength: 1.0}

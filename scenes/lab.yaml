@@ -5,4 +5,4 @@ description: Lab mock-up lit by one bright lamp against a black background
 earth: false
 sun: false
 clouds: false
-lamp: {position_cam_m: [3.0, -3.0, 0.0], power_w: 2.0e5, radius_m: 0.05}
+lamp: {position_cam_m: [3.0, -3.0, 0.0], power_w: 200000.0, radius_m: 0.05}

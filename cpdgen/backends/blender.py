@@ -1,0 +1,794 @@
+"""Blender (Cycles) render backend.
+
+The scene is built once per process (factory-empty Blender, one object per target part, sun / lamp, Earth
+shells) and each frame only moves objects and updates the camera; nothing is created per frame.
+
+World frame
+-----------
+Blender's world frame *is* cpdgen's OpenCV camera frame (``cam``): the camera sits at the world origin with
+``matrix_world = diag(1, -1, -1)`` (:func:`cpdgen.conventions.blender_camera_matrix_world` with the identity),
+so every vector of a :class:`~cpdgen.frame.FrameSpec` (target pose, sun direction, Earth centre) is used as is.
+
+Camera
+------
+``sensor_fit = 'HORIZONTAL'``, ``sensor_width = 36 mm``, ``lens = fx * 36 / W``. Non-square pixels would be a
+pixel aspect ``aspx / aspy = fy / fx`` (Cycles: ``fy = fx * aspx / aspy``), but Blender 5.0 fails to write a
+multilayer EXR when the pixel aspect is not 1 ("Conflicting attributes ... pixelAspectRatio"); so ``fx != fy``,
+like lens distortion, is rendered as a square-pixel pinhole image (``f = max(fx, fy)``, on a canvas with a
+border) and warped to the requested camera (:mod:`cpdgen.backends.distort`; colour bilinear, ids and depth
+nearest). With ``fx == fy`` and no distortion the render is used as is. Blender's view plane is centred on the
+sensor: in Blender's pixel-*corner* coordinates the principal point is ``W / 2 - shift_x * W`` and
+``H / 2 + shift_y * W * aspx / aspy`` (the horizontal fit makes the shift unit the image width); in OpenCV's
+pixel-centre coordinates subtract 0.5, so::
+
+    shift_x = ((W - 1) / 2 - cx) / W
+    shift_y = (cy - (H - 1) / 2) * (aspy / aspx) / W = (cy - (H - 1) / 2) * fx / (fy * W)
+
+(tested by rendering a small sphere off-centre with ``cx, cy`` off-centre: its centroid lands on the analytic
+projection within a few hundredths of a pixel).
+
+Solar arrays
+------------
+Each hinged part is a child of the target root, with its object origin on the hinge and local axes
+``X = hinge axis``, ``Y = panel normal at angle 0``. In sun-tracking mode a *Locked Track* constraint
+(lock X, track Y, target an empty 1e6 m from the target in the sun direction) lets Blender turn the panel; the
+angle Blender reached is read back into ``info["panel_angles_blender_rad"]``. Otherwise the constraint is muted
+and the panel is posed from ``spec.panel_angles_rad``. Labels always come from ``spec.panel_angles_rad``.
+
+See ``docs/blender_backend.md`` for materials, the Earth and what is approximate.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import importlib
+import importlib.util
+import logging
+import math
+import os
+import shutil
+import sys
+import tempfile
+import time
+import weakref
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import cv2
+import numpy as np
+
+from ..conventions import blender_camera_matrix_world
+from ..frame import EARTH_PART, FrameSpec, RenderResult
+from . import BackendUnavailable
+from .distort import distort_image, has_distortion, pinhole_canvas
+
+if TYPE_CHECKING:
+    import trimesh
+
+    from ..assets import AssetMeta
+    from ..config import RenderConfig
+    from ..scenes import SceneMeta
+
+log = logging.getLogger(__name__)
+
+__all__ = ["BlenderBackend", "sun_tracking_angle"]
+
+INSTALL_HINT = "pip install 'cpdgen[blender]'  (bpy==5.0.1)"
+
+#: Camera clip range, metres: the target is 1-100 m away, the Earth's far limb up to ~1e7 m.
+CLIP_START_M = 0.01
+CLIP_END_M = 1.0e9
+#: Distance of the sun-tracking target empty from the target, metres (angle error < 4 m / 1e6 m = 4e-6 rad).
+SUN_EMPTY_DISTANCE_M = 1.0e6
+#: Sphere resolution of the Earth shells (segments around, rings pole to pole): chord sag R(1 - cos(pi/N))
+#: = 53 m for the Earth at N = 768, well under a pixel at the limb for 1920 px over 35 deg.
+EARTH_SEGMENTS = 768
+EARTH_RINGS = 384
+#: Sensor width used for the camera (any value works: the focal length is scaled with it).
+SENSOR_WIDTH_MM = 36.0
+
+_ACTIVE: BlenderBackend | None = None
+
+
+def _import_bpy() -> Any:
+    if importlib.util.find_spec("bpy") is None:
+        raise BackendUnavailable(
+            f"the 'blender' backend needs the Python module 'bpy', which is not installed: {INSTALL_HINT}"
+        )
+    try:
+        return importlib.import_module("bpy")
+    except Exception as exc:  # pragma: no cover - broken installs
+        raise BackendUnavailable(f"the 'blender' backend could not import bpy ({exc}): {INSTALL_HINT}") from exc
+
+
+def _rot(axis: np.ndarray, angle: float) -> np.ndarray:
+    """Rotation matrix (3, 3), right-handed about unit ``axis`` by ``angle`` radians (Rodrigues)."""
+    a = np.asarray(axis, dtype=np.float64)
+    K = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+    return np.eye(3) + math.sin(angle) * K + (1 - math.cos(angle)) * (K @ K)
+
+
+def _wrap(angle: float) -> float:
+    return (angle + math.pi) % (2 * math.pi) - math.pi
+
+
+def sun_tracking_angle(axis: np.ndarray, normal: np.ndarray, sun_body: np.ndarray) -> float:
+    """Hinge angle that turns a panel's normal as close to the sun as its hinge allows.
+
+    Args:
+        axis: (3,) unit hinge axis, body frame.
+        normal: (3,) unit panel normal at angle 0 (perpendicular to ``axis``), body frame.
+        sun_body: (3,) direction to the sun, body frame.
+
+    Returns:
+        ``theta = atan2(((n0 x s_p) . a), n0 . s_p)`` with ``s_p = s - (s . a) a``, radians in (-pi, pi].
+    """
+    a = np.asarray(axis, dtype=np.float64)
+    n0 = np.asarray(normal, dtype=np.float64)
+    s = np.asarray(sun_body, dtype=np.float64)
+    sp = s - (s @ a) * a
+    return float(math.atan2(float(np.cross(n0, sp) @ a), float(n0 @ sp)))
+
+
+def _frame_from_z(z: np.ndarray) -> np.ndarray:
+    """(3, 3) rotation whose third column is unit ``z``."""
+    z = np.asarray(z, dtype=np.float64)
+    z = z / np.linalg.norm(z)
+    helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = np.cross(helper, z)
+    x /= np.linalg.norm(x)
+    return np.stack([x, np.cross(z, x), z], axis=-1)
+
+
+def _mat4(R: np.ndarray, t: np.ndarray) -> np.ndarray:
+    M = np.eye(4)
+    M[:3, :3] = R
+    M[:3, 3] = t
+    return M
+
+
+def _box_uv(vertices: np.ndarray, faces: np.ndarray, tile_m: float = 1.0) -> np.ndarray:
+    """(F*3, 2) per-loop UVs by box projection (each face projected along its dominant normal axis)."""
+    tri = vertices[faces]  # (F, 3, 3)
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    dom = np.argmax(np.abs(n), axis=1)
+    keep = np.array([[1, 2], [0, 2], [0, 1]])[dom]  # (F, 2)
+    uv = np.take_along_axis(tri, keep[:, None, :].repeat(3, axis=1), axis=2)  # (F, 3, 2)
+    return (uv / tile_m).reshape(-1, 2)
+
+
+@dataclass
+class _Panel:
+    name: str
+    obj: Any
+    constraint: Any
+    axis: np.ndarray  # (3,) body frame
+    normal: np.ndarray  # (3,) body frame, angle 0
+    origin: np.ndarray  # (3,) body frame
+    Q: np.ndarray  # (3, 3) local axes in the body frame at angle 0: [axis, normal, axis x normal]
+
+
+class BlenderBackend:
+    """Cycles renderer for one target asset in one scene.
+
+    Blender is a process-wide singleton: creating a second backend resets Blender and closes the first.
+
+    Args:
+        render: renderer settings (samples, bounces, denoiser, device, quality, persistent data).
+        asset: target asset; its meshes come from :func:`cpdgen.mesh.load_part_meshes` unless ``meshes``.
+        scene: scene (Earth, clouds, atmosphere, sun / lamp, background).
+        meshes: optional part name -> ``trimesh.Trimesh`` (body frame, hinge angle 0, metres), for tests and
+            custom targets.
+        track_sun: ``True``: panels are turned by Blender's Locked Track towards the sun; ``False``: posed from
+            ``spec.panel_angles_rad``; ``None`` (default): track when ``spec.panel_angles_rad`` are the
+            sun-tracking angles (within 1e-5 rad), else pose from the spec. Overridable per frame in
+            :meth:`render`.
+        quiet: silence Blender's own stdout lines ("Saved: ...") during renders.
+        tmp_dir: folder for the per-frame EXR (default a private folder in ``/dev/shm`` when present).
+    """
+
+    name = "blender"
+
+    def __init__(
+        self,
+        render: RenderConfig,
+        asset: AssetMeta,
+        scene: SceneMeta,
+        *,
+        meshes: dict[str, trimesh.Trimesh] | None = None,
+        track_sun: bool | None = None,
+        quiet: bool = True,
+        tmp_dir: str | Path | None = None,
+    ) -> None:
+        global _ACTIVE
+        self._bpy = _import_bpy()
+        if _ACTIVE is not None and _ACTIVE is not self:
+            log.info("a new BlenderBackend resets Blender: closing the previous one")
+            _ACTIVE.close()
+        self.render_config = render
+        self.asset = asset
+        self.scene_meta = scene
+        self.track_sun = track_sun
+        self.quiet = quiet
+        self.part_names: tuple[str, ...] = tuple(p.name for p in asset.parts)
+        base = Path(tmp_dir) if tmp_dir is not None else (Path("/dev/shm") if Path("/dev/shm").is_dir() else None)
+        self._tmp = Path(tempfile.mkdtemp(prefix="cpdgen-blender-", dir=base))
+        self._exr_path = self._tmp / "frame.exr"
+        # removes the temp folder at interpreter exit even when close() is never called
+        self._tmp_finalizer = weakref.finalize(self, shutil.rmtree, str(self._tmp), True)
+        self._closed = False
+        self._cache: dict[str, Any] = {}
+        t0 = time.perf_counter()
+        if meshes is None:
+            from ..mesh import load_part_meshes
+
+            meshes = load_part_meshes(asset)
+        missing = [n for n in self.part_names if n not in meshes]
+        if missing:
+            raise ValueError(f"asset {asset.name!r}: no mesh for parts {missing}; meshes have {sorted(meshes)}")
+        self._build(meshes)
+        self.build_seconds = time.perf_counter() - t0
+        _ACTIVE = self
+        log.info("Blender scene built in %.2f s (device %s)", self.build_seconds, self.device)
+
+    # ------------------------------------------------------------------------------------------ build
+    def _build(self, meshes: dict[str, trimesh.Trimesh]) -> None:
+        bpy = self._bpy
+        with self._quiet():
+            bpy.ops.wm.read_factory_settings(use_empty=True)
+        sc = bpy.context.scene
+        self._scene = sc
+        self._view_layer = sc.view_layers[0]
+        self._setup_render(sc)
+        self._setup_world(sc)
+        self._build_camera(sc)
+        self._build_lights(sc)
+        self._build_target(sc, meshes)
+        self._earth_objs: list[Any] = []
+        self._earth: Any = None
+        self._clouds: Any = None
+        self._atmo_shells: list[tuple[Any, float]] = []  # (object, altitude of its top in metres)
+        if self.scene_meta.earth:
+            self._build_earth(sc)
+        self._view_layer.update()
+
+    def _setup_render(self, sc: Any) -> None:
+        rc = self.render_config
+        r = sc.render
+        r.engine = "CYCLES"
+        r.film_transparent = False
+        r.resolution_percentage = 100
+        r.use_persistent_data = bool(rc.persistent_data)
+        r.use_file_extension = False
+        if rc.threads > 0:
+            r.threads_mode = "FIXED"
+            r.threads = rc.threads
+        else:
+            r.threads_mode = "AUTO"
+        ims = r.image_settings
+        ims.media_type = "MULTI_LAYER_IMAGE"
+        ims.color_depth = "32"
+        ims.exr_codec = "NONE"
+        r.filepath = str(self._exr_path)
+        sc.view_settings.view_transform = "Standard"
+        sc.view_settings.look = "None"
+        sc.view_settings.exposure = 0.0
+        sc.view_settings.gamma = 1.0
+        cy = sc.cycles
+        cy.samples = rc.samples
+        cy.max_bounces = rc.max_bounces
+        cy.diffuse_bounces = min(cy.diffuse_bounces, rc.max_bounces)
+        cy.glossy_bounces = min(cy.glossy_bounces, rc.max_bounces)
+        cy.transparent_max_bounces = max(cy.transparent_max_bounces, 8)
+        cy.volume_bounces = 0
+        cy.use_adaptive_sampling = rc.adaptive_threshold > 0
+        if rc.adaptive_threshold > 0:
+            cy.adaptive_threshold = rc.adaptive_threshold
+        if rc.denoise == "none":
+            cy.use_denoising = False
+        else:
+            cy.use_denoising = True
+            cy.denoiser = "OPENIMAGEDENOISE"
+            if rc.denoise == "oidn_fast":
+                cy.denoising_quality = "FAST"
+                cy.denoising_input_passes = "RGB"
+                cy.denoising_prefilter = "NONE"
+            else:
+                cy.denoising_quality = "HIGH"
+                cy.denoising_input_passes = "RGB_ALBEDO_NORMAL"
+                cy.denoising_prefilter = "ACCURATE"
+        self.device = self._select_device(sc)
+        vl = sc.view_layers[0]
+        vl.use_pass_combined = True
+        vl.use_pass_z = True
+        vl.use_pass_object_index = True
+
+    def _select_device(self, sc: Any) -> str:
+        bpy = self._bpy
+        want = self.render_config.device
+        order = {"auto": ["OPTIX", "CUDA"], "optix": ["OPTIX"], "cuda": ["CUDA"], "cpu": []}[want]
+        try:
+            prefs = bpy.context.preferences.addons["cycles"].preferences
+        except (KeyError, AttributeError):
+            prefs = None
+        for dtype in order if prefs is not None else []:
+            try:
+                prefs.compute_device_type = dtype
+                prefs.get_devices()
+            except (TypeError, ValueError, AttributeError):
+                continue
+            devs = [d for d in prefs.devices if d.type == dtype]
+            if devs:
+                for d in prefs.devices:
+                    d.use = d.type == dtype
+                sc.cycles.device = "GPU"
+                return dtype
+        if want in ("cuda", "optix"):
+            log.warning("device %r requested but no such Cycles device: rendering on the CPU", want)
+        if prefs is not None:
+            with contextlib.suppress(TypeError, ValueError):
+                prefs.compute_device_type = "NONE"
+        sc.cycles.device = "CPU"
+        return "CPU"
+
+    def _setup_world(self, sc: Any) -> None:
+        bpy = self._bpy
+        w = bpy.data.worlds.new("cpdgen_world")
+        sc.world = w
+        bg = next((n for n in w.node_tree.nodes if n.bl_idname == "ShaderNodeBackground"), None)
+        if bg is not None:
+            bg.inputs["Color"].default_value = (1.0, 1.0, 1.0, 1.0)
+            bg.inputs["Strength"].default_value = float(self.scene_meta.world_strength)
+
+    def _build_camera(self, sc: Any) -> None:
+        bpy = self._bpy
+        cam = bpy.data.cameras.new("cpdgen_camera")
+        cam.sensor_fit = "HORIZONTAL"
+        cam.sensor_width = SENSOR_WIDTH_MM
+        cam.clip_start = CLIP_START_M
+        cam.clip_end = CLIP_END_M
+        obj = bpy.data.objects.new("cpdgen_camera", cam)
+        sc.collection.objects.link(obj)
+        obj.matrix_world = self._M(blender_camera_matrix_world(np.eye(3), np.zeros(3)))
+        sc.camera = obj
+        self._cam = cam
+        self._cam_obj = obj
+
+    def _build_lights(self, sc: Any) -> None:
+        bpy = self._bpy
+        from ..sun import blackbody_rgb
+
+        self._sun = None
+        if self.scene_meta.sun:
+            light = bpy.data.lights.new("cpdgen_sun", "SUN")
+            obj = bpy.data.objects.new("cpdgen_sun", light)
+            sc.collection.objects.link(obj)
+            self._sun = obj
+            self._sun_temp = None
+        self._blackbody_rgb = blackbody_rgb
+        lamp = self.scene_meta.lamp
+        if lamp is not None:
+            light = bpy.data.lights.new("cpdgen_lamp", "POINT")
+            light.energy = float(lamp.power_w)
+            light.shadow_soft_size = float(lamp.radius_m)
+            obj = bpy.data.objects.new("cpdgen_lamp", light)
+            obj.location = tuple(float(x) for x in lamp.position_cam_m)
+            sc.collection.objects.link(obj)
+        # sun-tracking target for the panels' Locked Track constraints
+        self._sun_empty = bpy.data.objects.new("cpdgen_sun_target", None)
+        sc.collection.objects.link(self._sun_empty)
+
+    def _mesh(self, name: str, vertices: np.ndarray, faces: np.ndarray, loop_uv: np.ndarray | None) -> Any:
+        bpy = self._bpy
+        v = np.ascontiguousarray(vertices, dtype=np.float32)
+        f = np.ascontiguousarray(faces, dtype=np.int32)
+        me = bpy.data.meshes.new(name)
+        me.vertices.add(len(v))
+        me.vertices.foreach_set("co", v.ravel())
+        me.loops.add(f.size)
+        me.loops.foreach_set("vertex_index", f.ravel())
+        me.polygons.add(len(f))
+        me.polygons.foreach_set("loop_start", np.arange(0, f.size, 3, dtype=np.int32))
+        me.update(calc_edges=True)
+        if loop_uv is not None:
+            layer = me.uv_layers.new(name="UVMap")
+            layer.data.foreach_set("uv", np.ascontiguousarray(loop_uv, dtype=np.float32).ravel())
+        me.validate()
+        return me
+
+    def _textures(self) -> dict[str, Path | None]:
+        from ..assets import ASSETS_DIR
+        from .blender_materials import TEXTURE_FILES
+
+        roots = [Path(self.asset.root) / "textures"]
+        if ASSETS_DIR.is_dir():
+            roots += sorted(p / "textures" for p in ASSETS_DIR.iterdir() if (p / "textures").is_dir())
+        out: dict[str, Path | None] = {}
+        for key, fname in TEXTURE_FILES.items():
+            out[key] = next((r / fname for r in roots if (r / fname).is_file()), None)
+        return out
+
+    def _build_target(self, sc: Any, meshes: dict[str, trimesh.Trimesh]) -> None:
+        bpy = self._bpy
+        from .blender_materials import target_material
+
+        root = bpy.data.objects.new("cpdgen_target", None)
+        sc.collection.objects.link(root)
+        self._root = root
+        textures = self._textures()
+        materials: dict[str, Any] = {}
+        self._parts: list[Any] = []
+        self._panels: list[_Panel] = []
+        for index, part in enumerate(self.asset.parts, start=1):
+            tm = meshes[part.name]
+            verts = np.asarray(tm.vertices, dtype=np.float64)
+            faces = np.asarray(tm.faces, dtype=np.int64)
+            uv = getattr(getattr(tm, "visual", None), "uv", None)
+            if uv is not None and len(uv) == len(verts):
+                loop_uv = np.asarray(uv, dtype=np.float64)[faces.ravel()]
+            else:
+                loop_uv = _box_uv(verts, faces)
+            Q = np.eye(3)
+            origin = np.zeros(3)
+            if part.hinge is not None:
+                a = np.asarray(part.hinge.axis, dtype=np.float64)
+                a /= np.linalg.norm(a)
+                n = np.asarray(part.hinge.normal, dtype=np.float64)
+                n /= np.linalg.norm(n)
+                Q = np.stack([a, n, np.cross(a, n)], axis=-1)
+                origin = np.asarray(part.hinge.origin, dtype=np.float64)
+                verts = (verts - origin) @ Q  # local = Q^T (v - o)
+            me = self._mesh(f"cpdgen_{part.name}", verts, faces, loop_uv)
+            me.shade_smooth()
+            me.set_sharp_from_angle(angle=math.radians(30.0))
+            if part.material not in materials:
+                materials[part.material] = target_material(bpy, part.material, textures)
+            me.materials.append(materials[part.material])
+            obj = bpy.data.objects.new(f"cpdgen_{part.name}", me)
+            sc.collection.objects.link(obj)
+            obj.parent = root
+            obj.pass_index = index
+            obj.matrix_basis = self._M(_mat4(Q, origin))
+            self._parts.append(obj)
+            if part.hinge is not None:
+                c = obj.constraints.new("LOCKED_TRACK")
+                c.target = self._sun_empty
+                c.lock_axis = "LOCK_X"
+                c.track_axis = "TRACK_Y"
+                self._panels.append(_Panel(part.name, obj, c, Q[:, 0].copy(), Q[:, 1].copy(), origin, Q))
+
+    def _build_earth(self, sc: Any) -> None:
+        bpy = self._bpy
+        from .blender_earth import earth_texture_paths, uv_sphere
+        from .blender_materials import (
+            atmosphere_layers,
+            atmosphere_limb_material,
+            atmosphere_volume_material,
+            cloud_material,
+            earth_material,
+        )
+
+        verts, faces = uv_sphere(EARTH_SEGMENTS, EARTH_RINGS)
+        sphere = self._mesh("cpdgen_unit_sphere", verts, faces, None)
+        sphere.shade_smooth()
+        color, aux = earth_texture_paths()
+
+        def add(name: str, mat: Any) -> Any:
+            # One mesh datablock per shell: Cycles keys geometry by mesh *and* materials, so shells sharing a mesh
+            # with object-linked materials would re-sync the 300k-triangle mesh every frame. With persistent
+            # data Cycles keeps a dynamic BVH, so moving a shell only updates its transform.
+            me = sphere.copy() if self._earth_objs else sphere
+            me.name = f"cpdgen_{name}_mesh"
+            me.materials.clear()
+            me.materials.append(mat)
+            obj = bpy.data.objects.new(f"cpdgen_{name}", me)
+            sc.collection.objects.link(obj)
+            obj.pass_index = EARTH_PART
+            self._earth_objs.append(obj)
+            # Instancing anchor: a second user of the mesh makes Cycles keep it as an instance (its own BVH)
+            # instead of baking the transform into 300k vertices, so that moving *any* object (target, sun,
+            # Earth) no longer rebuilds the whole scene BVH (measured: sync 0.28 s -> 0.01 s per frame). The
+            # anchor is a 1 um speck 1000 km behind the camera, visible to camera rays only (which never go there).
+            anchor = bpy.data.objects.new(f"cpdgen_{name}_anchor", me)
+            sc.collection.objects.link(anchor)
+            anchor.matrix_world = self._M(_mat4(np.eye(3) * 1e-6, np.array([0.0, 0.0, -1.0e6])))
+            for vis in (
+                "visible_diffuse",
+                "visible_glossy",
+                "visible_transmission",
+                "visible_volume_scatter",
+                "visible_shadow",
+            ):
+                setattr(anchor, vis, False)
+            anchor.pass_index = EARTH_PART
+            return obj
+
+        self._earth = add("earth", earth_material(bpy, color, aux))
+        quality = self.render_config.quality
+        if quality in ("standard", "high") and self.scene_meta.clouds:
+            self._clouds = add("clouds", cloud_material(bpy))
+        atm = self.scene_meta.atmosphere
+        if quality == "standard":
+            obj = add("atmosphere", atmosphere_limb_material(bpy, strength=atm.limb_strength))
+            self._atmo_shells.append((obj, atm.thickness_km * 1e3))
+        elif quality == "high":
+            tops, dens = atmosphere_layers(
+                atm.thickness_km * 1e3, atm.scale_height_km * 1e3, atm.density, n_layers=atm.layers
+            )
+            for k, (top, d) in enumerate(zip(tops, dens)):
+                if d <= 0:
+                    continue
+                obj = add(f"atmosphere_{k}", atmosphere_volume_material(bpy, f"cpdgen_atmosphere_{k}", float(d)))
+                self._atmo_shells.append((obj, float(top)))
+
+    # ------------------------------------------------------------------------------------------ helpers
+    def _M(self, M: np.ndarray) -> Any:
+        import mathutils
+
+        return mathutils.Matrix(np.asarray(M, dtype=np.float64).tolist())
+
+    @contextlib.contextmanager
+    def _quiet(self) -> Iterator[None]:
+        """Redirect the process's stdout (fd 1) to /dev/null: Blender prints with C stdio."""
+        if not self.quiet:
+            yield
+            return
+        with contextlib.suppress(Exception):
+            sys.stdout.flush()
+        fd = 1
+        saved = os.dup(fd)
+        try:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, fd)
+            os.close(devnull)
+            yield
+        finally:
+            with contextlib.suppress(Exception):
+                _libc_flush()
+            os.dup2(saved, fd)
+            os.close(saved)
+
+    def _set(self, owner: Any, attr: str, value: Any) -> None:
+        """Set an RNA property only when it changes (avoids needless depsgraph updates)."""
+        if getattr(owner, attr) != value:
+            setattr(owner, attr, value)
+
+    # ------------------------------------------------------------------------------------------ per frame
+    def _setup_camera(self, K: np.ndarray, width: int, height: int) -> None:
+        r = self._scene.render
+        fx, fy, cx, cy = float(K[0, 0]), float(K[1, 1]), float(K[0, 2]), float(K[1, 2])
+        self._set(r, "resolution_x", int(width))
+        self._set(r, "resolution_y", int(height))
+        # Cycles: fy = fx * aspx / aspy. render() only passes fx == fy (aspect 1): Blender 5 fails to write a
+        # multilayer EXR with non-square pixels, so those are warped from a square-pixel render.
+        aspx, aspy = (fy / fx, 1.0) if fy >= fx else (1.0, fx / fy)
+        self._set(r, "pixel_aspect_x", aspx)
+        self._set(r, "pixel_aspect_y", aspy)
+        self._set(self._cam, "lens", fx * SENSOR_WIDTH_MM / width)
+        self._set(self._cam, "shift_x", ((width - 1) / 2.0 - cx) / width)
+        self._set(self._cam, "shift_y", (cy - (height - 1) / 2.0) * (aspy / aspx) / width)
+
+    def _pose_target(self, spec: FrameSpec, track: bool) -> dict[str, float]:
+        R = np.asarray(spec.R_cam_from_body, dtype=np.float64)
+        t = np.asarray(spec.t_cam_body_m, dtype=np.float64)
+        self._root.matrix_world = self._M(_mat4(R, t))
+        s = np.asarray(spec.sun.direction_cam, dtype=np.float64)
+        s = s / np.linalg.norm(s)
+        self._sun_empty.location = tuple((t + SUN_EMPTY_DISTANCE_M * s).tolist())
+        for p in self._panels:
+            self._set(p.constraint, "mute", not track)
+            theta = 0.0 if track else float(spec.panel_angles_rad.get(p.name, 0.0))
+            p.obj.matrix_basis = self._M(_mat4(_rot(p.axis, theta) @ p.Q, p.origin))
+        self._view_layer.update()
+        # read back the angle the panels have (Blender's Locked Track solution when tracking)
+        Rb = np.array(self._root.matrix_world, dtype=np.float64)[:3, :3]
+        out: dict[str, float] = {}
+        for p in self._panels:
+            Rp = np.array(p.obj.matrix_world, dtype=np.float64)[:3, :3]
+            n = Rb.T @ Rp[:, 1]
+            out[p.name] = float(math.atan2(float(np.cross(p.normal, n) @ p.axis), float(p.normal @ n)))
+        return out
+
+    def _wants_tracking(self, spec: FrameSpec, track_sun: bool | None) -> bool:
+        if track_sun is not None:
+            return bool(track_sun)
+        if self.track_sun is not None:
+            return bool(self.track_sun)
+        if not self._panels:
+            return False
+        s_body = np.asarray(spec.R_cam_from_body).T @ np.asarray(spec.sun.direction_cam, dtype=np.float64)
+        for p in self._panels:
+            if p.name not in spec.panel_angles_rad:
+                return True
+            analytic = sun_tracking_angle(p.axis, p.normal, s_body)
+            if abs(_wrap(spec.panel_angles_rad[p.name] - analytic)) > 1e-5:
+                return False
+        return True
+
+    def _pose_sun(self, spec: FrameSpec) -> None:
+        if self._sun is None:
+            return
+        s = np.asarray(spec.sun.direction_cam, dtype=np.float64)
+        # a sun lamp shines along its local -z: local +z points at the sun
+        self._sun.matrix_world = self._M(_mat4(_frame_from_z(s), np.zeros(3)))
+        light = self._sun.data
+        self._set(light, "energy", float(spec.sun.irradiance_w_m2))
+        self._set(light, "angle", float(math.radians(spec.sun.angular_diameter_deg)))
+        if self._sun_temp != spec.sun.temperature_k:
+            light.color = tuple(np.clip(self._blackbody_rgb(spec.sun.temperature_k), 0.0, None).tolist())
+            self._sun_temp = spec.sun.temperature_k
+
+    def _pose_earth(self, spec: FrameSpec) -> None:
+        if not self._earth_objs:
+            return
+        e = spec.earth
+        for o in self._earth_objs:
+            self._set(o, "hide_render", e is None)
+        if e is None:
+            return
+        R = np.asarray(e.R_cam_from_earth, dtype=np.float64)
+        c = np.asarray(e.centre_cam_m, dtype=np.float64)
+        R_e = float(e.radius_m)
+        self._earth.matrix_world = self._M(_mat4(R * R_e, c))
+        sm = self.scene_meta
+        if self._clouds is not None:
+            Rz = _rot(np.array([0.0, 0.0, 1.0]), float(e.cloud_rotation_rad))
+            self._clouds.matrix_world = self._M(_mat4(R @ Rz * (R_e + sm.cloud_altitude_km * 1e3), c))
+        for obj, top in self._atmo_shells:
+            obj.matrix_world = self._M(_mat4(R * (R_e + top), c))
+
+    def pose(self, spec: FrameSpec, track_sun: bool | None = None) -> dict[str, float]:
+        """Pose the target, panels and sun for ``spec`` without rendering.
+
+        Returns:
+            part name -> hinge angle (radians, right-handed about the hinge axis from the rest pose) that the
+            panels have in Blender: Blender's Locked Track solution when tracking, else the spec's angles.
+        """
+        if self._closed:
+            raise RuntimeError("this BlenderBackend is closed (a newer one may have reset Blender)")
+        self._pose_sun(spec)
+        return self._pose_target(spec, self._wants_tracking(spec, track_sun))
+
+    def render(self, spec: FrameSpec, track_sun: bool | None = None) -> RenderResult:
+        """Render one frame.
+
+        Args:
+            spec: the frame (OpenCV camera frame = Blender world frame).
+            track_sun: per-frame override of the constructor's ``track_sun`` (see the class docstring).
+
+        Returns:
+            :class:`RenderResult` with colour (H, W, 3) float32 linear, part_index (H, W) uint8 (0 background,
+            1..P parts in asset order, 255 Earth / clouds / atmosphere), planar depth (H, W) float32 metres
+            (inf on background), ``render_seconds`` (wall time of Cycles' render call, EXR write included,
+            read-back excluded) and info (``bpy_version``, ``samples``, ``device``, ``quality``,
+            ``panel_angles_blender_rad``, ``panel_mode``, ``cycles_render_time_s`` ...).
+        """
+        if self._closed:
+            raise RuntimeError("this BlenderBackend is closed (a newer one may have reset Blender)")
+        bpy = self._bpy
+        t_frame = time.perf_counter()
+        W, H = int(spec.width), int(spec.height)
+        K = np.asarray(spec.K, dtype=np.float64)
+        dist = np.asarray(spec.dist_coeffs, dtype=np.float64)
+        # Blender 5 cannot write a multilayer EXR with non-square pixels ("Conflicting attributes ...
+        # pixelAspectRatio"), so fx != fy (and distortion) render a square-pixel pinhole source that is warped.
+        warp = has_distortion(dist) or abs(K[0, 0] - K[1, 1]) > 1e-9 * K[0, 0] or abs(K[0, 1]) > 0
+        if warp:
+            Kr, Wr, Hr = pinhole_canvas(K, dist, W, H, square_pixels=True)
+        else:
+            Kr, Wr, Hr = K, W, H
+        self._setup_camera(Kr, Wr, Hr)
+        # The sampling seed must follow the frame, whatever was rendered before in this process. With persistent
+        # data Cycles keeps the integrator seed of the first render (measured with bpy 5.0.1: a frame rendered
+        # after another one got that one's noise pattern), but it does follow the scene frame: use the animated
+        # seed (a hash of the frame number) with the frame set to the frame's index.
+        sc = self._scene
+        self._set(sc.cycles, "use_animated_seed", True)
+        self._set(sc.cycles, "seed", 0)
+        self._set(sc, "frame_current", int(spec.index) % 1_000_000 + 1)  # Blender frames stop at 1048574
+        track = self._wants_tracking(spec, track_sun)
+        self._pose_sun(spec)
+        self._pose_earth(spec)
+        angles = self._pose_target(spec, track)
+        if track:
+            for name, a in angles.items():
+                want = spec.panel_angles_rad.get(name)
+                if want is not None and abs(_wrap(a - want)) > math.radians(0.01):
+                    log.warning(
+                        "frame %d: Blender's locked-track angle of %s is %.4f deg, the spec says %.4f deg",
+                        spec.index,
+                        name,
+                        math.degrees(a),
+                        math.degrees(want),
+                    )
+        self._tmp.mkdir(parents=True, exist_ok=True)
+        t0 = time.perf_counter()
+        with self._quiet():
+            bpy.ops.render.render(write_still=True)
+        render_seconds = time.perf_counter() - t0
+        try:
+            from ..exr import read_blender_multilayer
+
+            header: dict[str, Any] = {}
+            color, depth, index = read_blender_multilayer(self._exr_path, header)
+        finally:
+            with contextlib.suppress(FileNotFoundError):
+                self._exr_path.unlink()
+        if depth is None or index is None:
+            raise RuntimeError("Blender wrote no Depth / Object Index pass")
+        part = np.clip(np.rint(index), 0, 255).astype(np.uint8)
+        depth = depth.astype(np.float32, copy=True)
+        depth[(part == 0) | (depth >= 1e9)] = np.inf
+        if warp:
+            color = distort_image(color, K, dist, cv2.INTER_LINEAR, (W, H), Kr, 0.0)
+            part = distort_image(part, K, dist, cv2.INTER_NEAREST, (W, H), Kr, 0.0)
+            depth = distort_image(depth, K, dist, cv2.INTER_NEAREST, (W, H), Kr, np.inf)
+        rc = self.render_config
+        info: dict[str, Any] = {
+            "bpy_version": bpy.app.version_string,
+            "engine": "CYCLES",
+            "samples": int(rc.samples),
+            "max_bounces": int(rc.max_bounces),
+            "denoise": rc.denoise,
+            "device": self.device,
+            "quality": rc.quality,
+            "persistent_data": bool(rc.persistent_data),
+            "panel_mode": "locked_track" if track else "spec",
+            "panel_angles_blender_rad": angles,
+            "warp": bool(warp),
+            "render_size": [int(Wr), int(Hr)],
+            "frame_seconds": time.perf_counter() - t_frame,
+        }
+        for key, name in (("render_time", "cycles_render_time_s"), ("synchronization_time", "cycles_sync_time_s")):
+            v = header.get(f"cycles.{self._view_layer.name}.{key}")
+            if v is not None:
+                info[name] = _parse_blender_time(v)
+        return RenderResult(
+            color=np.ascontiguousarray(color, dtype=np.float32),
+            part_index=np.ascontiguousarray(part),
+            depth=np.ascontiguousarray(depth, dtype=np.float32),
+            part_names=self.part_names,
+            backend=self.name,
+            render_seconds=render_seconds,
+            info=info,
+        )
+
+    def close(self) -> None:
+        """Free the scene (reset Blender to an empty factory state) and remove the temp folder."""
+        global _ACTIVE
+        if self._closed:
+            return
+        self._closed = True
+        if _ACTIVE is self:
+            _ACTIVE = None
+            with contextlib.suppress(Exception), self._quiet():
+                self._bpy.ops.wm.read_factory_settings(use_empty=True)
+        self._tmp_finalizer()
+
+    def __enter__(self) -> BlenderBackend:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def _libc_flush() -> None:
+    """Flush C stdio buffers (Blender's printf output) before stdout is restored."""
+    import ctypes
+
+    ctypes.CDLL(None).fflush(None)
+
+
+def _parse_blender_time(value: Any) -> float:
+    """Blender's ``RenderTime``-style strings (``"00:01.23"`` or ``"01:02:03.45"``) -> seconds (nan if unknown)."""
+    s = value.decode() if isinstance(value, bytes) else str(value)
+    try:
+        parts = [float(x) for x in s.strip().split(":")]
+    except ValueError:
+        return float("nan")
+    secs = 0.0
+    for x in parts:
+        secs = secs * 60.0 + x
+    return secs

@@ -1,0 +1,351 @@
+"""Shader node graphs of the Blender backend: target materials, Earth, clouds and atmosphere.
+
+Only imported by :mod:`cpdgen.backends.blender` (after ``bpy`` is imported); every function takes the ``bpy``
+module as its first argument so that nothing here imports bpy at module import time.
+
+Units: the scene is in metres; colours are linear Rec.709 (Blender's default working space).
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+log = logging.getLogger(__name__)
+
+__all__ = [
+    "MATERIAL_NAMES",
+    "TEXTURE_FILES",
+    "atmosphere_layers",
+    "atmosphere_limb_material",
+    "atmosphere_volume_material",
+    "cloud_material",
+    "earth_material",
+    "target_material",
+]
+
+#: Material names of :class:`~cpdgen.assets.PartMeta` that have their own shader; others fall back to
+#: ``default`` (with a warning). ``emission`` is a flat white emitter for calibration tests.
+MATERIAL_NAMES = ("mli", "solar_cell", "sar_panel", "metal", "default", "emission")
+
+#: Texture files (in ``<asset>/textures/``) that the target materials use.
+TEXTURE_FILES = {
+    "mli_normal": "mli_normal.png",
+    "solar_cell_color": "solar_cell_color.png",
+    "solar_cell_height": "solar_cell_height.png",
+}
+
+# Linear reflectances (F0 for metals) of the target materials.
+GOLD_F0 = (1.0, 0.71, 0.29, 1.0)
+ALUMINIUM_F0 = (0.91, 0.92, 0.92, 1.0)
+
+
+def _new_material(bpy: Any, name: str) -> tuple[Any, Any, Any]:
+    mat = bpy.data.materials.new(name)
+    nt = mat.node_tree
+    for n in list(nt.nodes):
+        nt.nodes.remove(n)
+    out = nt.nodes.new("ShaderNodeOutputMaterial")
+    out.target = "CYCLES"
+    return mat, nt, out
+
+
+def _principled(nt: Any, **inputs: Any) -> Any:
+    p = nt.nodes.new("ShaderNodeBsdfPrincipled")
+    for k, v in inputs.items():
+        p.inputs[k.replace("_", " ")].default_value = v
+    return p
+
+
+def _load_image(bpy: Any, path: Path | None, colorspace: str) -> Any | None:
+    if path is None or not path.is_file():
+        return None
+    img = bpy.data.images.load(str(path), check_existing=True)
+    img.colorspace_settings.name = colorspace
+    return img
+
+
+def _image_node(nt: Any, img: Any, uv: Any, interpolation: str = "Linear") -> Any:
+    tex = nt.nodes.new("ShaderNodeTexImage")
+    tex.image = img
+    tex.interpolation = interpolation
+    nt.links.new(uv.outputs["UV"], tex.inputs["Vector"])
+    return tex
+
+
+def target_material(bpy: Any, kind: str, textures: dict[str, Path | None]) -> Any:
+    """A target material by name (see :data:`MATERIAL_NAMES`).
+
+    Args:
+        bpy: the bpy module.
+        kind: material name; unknown names give ``default`` (warning).
+        textures: texture key (:data:`TEXTURE_FILES`) -> file path, or None when missing (plain colour is used,
+            with a warning).
+
+    Returns:
+        the ``bpy.types.Material`` (one per kind; the caller shares it between parts).
+    """
+    if kind not in MATERIAL_NAMES:
+        log.warning("unknown material %r: using 'default'", kind)
+        kind = "default"
+    mat, nt, out = _new_material(bpy, f"cpdgen_{kind}")
+    links = nt.links
+    if kind == "emission":
+        em = nt.nodes.new("ShaderNodeEmission")
+        em.inputs["Color"].default_value = (1.0, 1.0, 1.0, 1.0)
+        em.inputs["Strength"].default_value = 1.0
+        links.new(em.outputs["Emission"], out.inputs["Surface"])
+        return mat
+    if kind == "mli":
+        # Gold-coated Kapton MLI: a metal with a crumpled normal map (random reflections).
+        p = _principled(nt, Base_Color=GOLD_F0, Metallic=1.0, Roughness=0.28)
+        img = _load_image(bpy, textures.get("mli_normal"), "Non-Color")
+        if img is None:
+            log.warning("MLI normal texture missing (%s): plain gold MLI", textures.get("mli_normal"))
+        else:
+            uv = nt.nodes.new("ShaderNodeUVMap")
+            uv.uv_map = "UVMap"
+            tex = _image_node(nt, img, uv)
+            nm = nt.nodes.new("ShaderNodeNormalMap")
+            nm.space = "TANGENT"
+            nm.uv_map = "UVMap"
+            nm.inputs["Strength"].default_value = 1.0
+            links.new(tex.outputs["Color"], nm.inputs["Color"])
+            links.new(nm.outputs["Normal"], p.inputs["Normal"])
+    elif kind == "solar_cell":
+        # Cells under cover glass: colour texture, glossy coat, bump from the height texture.
+        p = _principled(
+            nt,
+            Base_Color=(0.02, 0.03, 0.09, 1.0),
+            Metallic=0.0,
+            Roughness=0.35,
+            IOR=1.5,
+            Specular_IOR_Level=0.5,
+            Coat_Weight=1.0,
+            Coat_Roughness=0.04,
+            Coat_IOR=1.5,
+        )
+        col = _load_image(bpy, textures.get("solar_cell_color"), "sRGB")
+        hgt = _load_image(bpy, textures.get("solar_cell_height"), "Non-Color")
+        if col is None or hgt is None:
+            log.warning(
+                "solar-cell textures missing (%s, %s): plain colour",
+                textures.get("solar_cell_color"),
+                textures.get("solar_cell_height"),
+            )
+        uv = nt.nodes.new("ShaderNodeUVMap")
+        uv.uv_map = "UVMap"
+        if col is not None:
+            links.new(_image_node(nt, col, uv).outputs["Color"], p.inputs["Base Color"])
+        if hgt is not None:
+            bump = nt.nodes.new("ShaderNodeBump")
+            bump.inputs["Strength"].default_value = 0.6
+            bump.inputs["Distance"].default_value = 0.002  # metres of relief at height 1
+            links.new(_image_node(nt, hgt, uv).outputs["Color"], bump.inputs["Height"])
+            links.new(bump.outputs["Normal"], p.inputs["Normal"])
+    elif kind == "sar_panel":
+        p = _principled(nt, Base_Color=(0.045, 0.045, 0.05, 1.0), Metallic=0.0, Roughness=0.45)
+    elif kind == "metal":
+        p = _principled(nt, Base_Color=ALUMINIUM_F0, Metallic=1.0, Roughness=0.3)
+    else:
+        p = _principled(nt, Base_Color=(0.5, 0.5, 0.5, 1.0), Metallic=0.0, Roughness=0.5)
+    links.new(p.outputs["BSDF"], out.inputs["Surface"])
+    return mat
+
+
+def _earth_direction(nt: Any) -> Any:
+    """Texture Coordinate (Object) of the unit Earth sphere, y mirrored for Blender's equirectangular mapping.
+
+    Blender maps a direction d to ``u = 0.5 - atan2(d.y, d.x) / 2pi`` (``v = 0.5 + asin(d.z) / pi``): with the
+    Earth frame's +y (lon 90 E) fed as -y, lon 0 lands at u = 0.5 and longitude grows to the right, as in
+    Blue Marble (lon -180..180 left to right, north at the top).
+    """
+    tc = nt.nodes.new("ShaderNodeTexCoord")
+    mp = nt.nodes.new("ShaderNodeMapping")
+    mp.inputs["Scale"].default_value = (1.0, -1.0, 1.0)
+    nt.links.new(tc.outputs["Object"], mp.inputs["Vector"])
+    return mp
+
+
+def _env_tex(nt: Any, img: Any, vec: Any) -> Any:
+    env = nt.nodes.new("ShaderNodeTexEnvironment")
+    env.image = img
+    env.projection = "EQUIRECTANGULAR"
+    env.interpolation = "Linear"
+    nt.links.new(vec.outputs["Vector"], env.inputs["Vector"])
+    return env
+
+
+def _mix_float(nt: Any, fac: Any, a: float, b: float) -> Any:
+    m = nt.nodes.new("ShaderNodeMix")
+    m.data_type = "FLOAT"
+    nt.links.new(fac, m.inputs[0])
+    m.inputs[2].default_value = a
+    m.inputs[3].default_value = b
+    return m.outputs[0]
+
+
+def earth_material(bpy: Any, color_path: Path | None, aux_path: Path | None, relief_m: float = 3.0e4) -> Any:
+    """Earth surface: Blue Marble colour, water mask -> glossy/rough, relief proxy -> bump.
+
+    Args:
+        bpy: the bpy module.
+        color_path: equirectangular colour map (``bmng.jpg``); None -> plain blue-grey (warning).
+        aux_path: equirectangular auxiliary map (R: water mask 1/0, G: relief 0..1 on land); None -> no glint/bump.
+        relief_m: bump distance (metres of relief for a relief value of 1; exaggerated for visibility).
+    """
+    mat, nt, out = _new_material(bpy, "cpdgen_earth")
+    links = nt.links
+    p = _principled(nt, Base_Color=(0.08, 0.12, 0.2, 1.0), Metallic=0.0, Roughness=0.8, IOR=1.33)
+    vec = _earth_direction(nt)
+    col = _load_image(bpy, color_path, "sRGB")
+    if col is None:
+        log.warning("Earth colour map missing (%s): plain colour Earth", color_path)
+    else:
+        links.new(_env_tex(nt, col, vec).outputs["Color"], p.inputs["Base Color"])
+    aux = _load_image(bpy, aux_path, "Non-Color")
+    if aux is not None:
+        sep = nt.nodes.new("ShaderNodeSeparateColor")
+        links.new(_env_tex(nt, aux, vec).outputs["Color"], sep.inputs["Color"])
+        water = sep.outputs["Red"]
+        links.new(_mix_float(nt, water, 0.85, 0.12), p.inputs["Roughness"])  # land rough, water glossy
+        links.new(_mix_float(nt, water, 0.15, 0.5), p.inputs["Specular IOR Level"])
+        bump = nt.nodes.new("ShaderNodeBump")
+        bump.inputs["Strength"].default_value = 1.0
+        bump.inputs["Distance"].default_value = relief_m
+        links.new(sep.outputs["Green"], bump.inputs["Height"])
+        links.new(bump.outputs["Normal"], p.inputs["Normal"])
+    links.new(p.outputs["BSDF"], out.inputs["Surface"])
+    return mat
+
+
+def cloud_material(bpy: Any) -> Any:
+    """Procedural clouds on a transparent shell (basemap-data has no cloud map).
+
+    Coverage = ColorRamp(fBm noise of the unit-sphere object coordinates); cloudy parts are a white diffuse
+    (slightly translucent) scatterer, the rest is transparent. Rotating the shell's object turns the clouds.
+    """
+    mat, nt, out = _new_material(bpy, "cpdgen_clouds")
+    links = nt.links
+    tc = nt.nodes.new("ShaderNodeTexCoord")
+    noise = nt.nodes.new("ShaderNodeTexNoise")
+    noise.noise_dimensions = "3D"
+    noise.inputs["Scale"].default_value = 6.0
+    noise.inputs["Detail"].default_value = 8.0
+    noise.inputs["Roughness"].default_value = 0.62
+    noise.inputs["Distortion"].default_value = 0.4
+    links.new(tc.outputs["Object"], noise.inputs["Vector"])
+    ramp = nt.nodes.new("ShaderNodeValToRGB")
+    ramp.color_ramp.elements[0].position = 0.52
+    ramp.color_ramp.elements[0].color = (0, 0, 0, 1)
+    ramp.color_ramp.elements[1].position = 0.68
+    ramp.color_ramp.elements[1].color = (1, 1, 1, 1)
+    links.new(noise.outputs["Factor"], ramp.inputs["Factor"])
+    diff = nt.nodes.new("ShaderNodeBsdfDiffuse")
+    diff.inputs["Color"].default_value = (0.85, 0.85, 0.85, 1.0)
+    trl = nt.nodes.new("ShaderNodeBsdfTranslucent")
+    trl.inputs["Color"].default_value = (0.6, 0.6, 0.6, 1.0)
+    scat = nt.nodes.new("ShaderNodeMixShader")
+    scat.inputs["Fac"].default_value = 0.25
+    links.new(diff.outputs["BSDF"], scat.inputs[1])
+    links.new(trl.outputs["BSDF"], scat.inputs[2])
+    tr = nt.nodes.new("ShaderNodeBsdfTransparent")
+    mix = nt.nodes.new("ShaderNodeMixShader")
+    links.new(ramp.outputs["Color"], mix.inputs["Fac"])
+    links.new(tr.outputs["BSDF"], mix.inputs[1])
+    links.new(scat.outputs["Shader"], mix.inputs[2])
+    links.new(mix.outputs["Shader"], out.inputs["Surface"])
+    return mat
+
+
+def atmosphere_limb_material(bpy: Any, strength: float = 1.0) -> Any:
+    """Cheap limb glow (quality ``standard``): a transparent shell that scatters sunlight at grazing angles.
+
+    ``fac = strength * facing^5`` (Layer Weight "Facing": 0 looking straight at the shell, 1 at grazing) mixes a
+    transparent BSDF with a blue diffuse + translucent scatterer, so the glow is lit by the sun (dark on the
+    night side, bright on a backlit limb) and vanishes towards the disc centre.
+    """
+    mat, nt, out = _new_material(bpy, "cpdgen_atmosphere_limb")
+    links = nt.links
+    lw = nt.nodes.new("ShaderNodeLayerWeight")
+    lw.inputs["Blend"].default_value = 0.5
+    pw = nt.nodes.new("ShaderNodeMath")
+    pw.operation = "POWER"
+    pw.inputs[1].default_value = 5.0
+    links.new(lw.outputs["Facing"], pw.inputs[0])
+    mul = nt.nodes.new("ShaderNodeMath")
+    mul.operation = "MULTIPLY"
+    mul.use_clamp = True
+    mul.inputs[1].default_value = strength
+    links.new(pw.outputs["Value"], mul.inputs[0])
+    blue = (0.25, 0.45, 1.0, 1.0)
+    diff = nt.nodes.new("ShaderNodeBsdfDiffuse")
+    diff.inputs["Color"].default_value = blue
+    trl = nt.nodes.new("ShaderNodeBsdfTranslucent")
+    trl.inputs["Color"].default_value = blue
+    scat = nt.nodes.new("ShaderNodeMixShader")
+    scat.inputs["Fac"].default_value = 0.5
+    links.new(diff.outputs["BSDF"], scat.inputs[1])
+    links.new(trl.outputs["BSDF"], scat.inputs[2])
+    tr = nt.nodes.new("ShaderNodeBsdfTransparent")
+    mix = nt.nodes.new("ShaderNodeMixShader")
+    links.new(mul.outputs["Value"], mix.inputs["Fac"])
+    links.new(tr.outputs["BSDF"], mix.inputs[1])
+    links.new(scat.outputs["Shader"], mix.inputs[2])
+    links.new(mix.outputs["Shader"], out.inputs["Surface"])
+    return mat
+
+
+#: Rayleigh scattering coefficients of air at sea level (1/m) at ~680, 550, 440 nm (Bruneton & Neyret 2008).
+RAYLEIGH_SEA_LEVEL_PER_M = np.array([5.8e-6, 13.5e-6, 33.1e-6])
+
+
+def atmosphere_layers(
+    thickness_m: float, scale_height_m: float, density: float, n_layers: int = 4
+) -> tuple[np.ndarray, np.ndarray]:
+    """Piecewise-constant exponential atmosphere as nested homogeneous shells.
+
+    The density profile ``density * exp(-h / H)`` (relative to sea level) is averaged over ``n_layers`` altitude
+    layers whose boundaries are denser near the ground (``h_k = T * (k / n)^1.6``), so each layer's vertical
+    optical depth is exact. Layer k is the sum of the shells whose top is at or above it: shell k carries
+    ``delta_k = mean_k - mean_(k+1)`` (>= 0), and nesting them reproduces the layer means.
+
+    Args:
+        thickness_m: atmosphere thickness T (top of the last shell above the surface), metres.
+        scale_height_m: density scale height H, metres.
+        density: sea-level density multiplier (1 = standard air).
+        n_layers: number of shells.
+
+    Returns:
+        ``(tops_m (n,), shell_density (n,))``: altitude of each shell's top (metres) and the relative density each
+        shell adds (multiply by :data:`RAYLEIGH_SEA_LEVEL_PER_M` for scattering coefficients, 1/m).
+    """
+    k = np.arange(n_layers + 1) / n_layers
+    h = thickness_m * k**1.6
+    H = scale_height_m
+    mean = density * H * (np.exp(-h[:-1] / H) - np.exp(-h[1:] / H)) / np.diff(h)
+    delta = mean - np.append(mean[1:], 0.0)
+    return h[1:], delta
+
+
+def atmosphere_volume_material(bpy: Any, name: str, relative_density: float) -> Any:
+    """Homogeneous Rayleigh-scattering volume (one shell of the ``high`` quality atmosphere).
+
+    ``sigma_s = relative_density * beta_R`` per RGB channel (Volume Scatter: the colour scales the density per
+    channel, so colour = ``beta_R / max(beta_R)`` and density = ``relative_density * max(beta_R)``), isotropic
+    phase (Rayleigh is nearly symmetric). The mesh surface carries no shader (a transparent boundary), so the
+    shell never shows in the part-index / depth passes. A homogeneous volume has an analytic transmittance in
+    Cycles; a single shell whose density is a procedural function of the distance to the Earth's centre costs
+    ~60x more (null-scattering majorants over a 13 000 km box) and was measured unusable (docs/blender_backend.md).
+    """
+    mat, nt, out = _new_material(bpy, name)
+    vs = nt.nodes.new("ShaderNodeVolumeScatter")
+    beta = RAYLEIGH_SEA_LEVEL_PER_M
+    vs.inputs["Color"].default_value = (*(beta / beta.max()).tolist(), 1.0)
+    vs.inputs["Anisotropy"].default_value = 0.0
+    vs.inputs["Density"].default_value = float(relative_density * beta.max())
+    nt.links.new(vs.outputs["Volume"], out.inputs["Volume"])
+    return mat
