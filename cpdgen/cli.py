@@ -132,6 +132,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("data", help="dataset folder")
     p.add_argument("--out", help="report folder (default <data>/report)")
 
+    p = sub.add_parser(
+        "crosscheck",
+        help="re-render frames of a dataset with Mitsuba and compare with the Blender renders",
+        description="Per-part mask IoU, centroid offset, keypoints against both silhouettes, radiance ratios and a "
+        "side-by-side image per frame; JSON + PNG report; non-zero exit when a threshold is missed.",
+    )
+    p.add_argument("data", help="dataset folder (rendered with Blender, output.keep_exr on)")
+    p.add_argument("--frames", metavar="A:B", default="0:20", help="frames to check (default 0:20)")
+    p.add_argument("--out", help="report folder (default <data>/crosscheck)")
+    p.add_argument("--min-iou", type=float, help="minimum mask IoU (default 0.98)")
+
     p = sub.add_parser("verify", help="geometric checks of every label of a dataset")
     p.add_argument("data", help="dataset folder")
     p.add_argument("--min-iou", type=float, default=0.9, help="minimum mask/label silhouette IoU (default 0.9)")
@@ -382,7 +393,28 @@ def _cmd_stats(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _cmd_crosscheck(args: argparse.Namespace) -> int:
+    import json
+
+    from .backends import BackendUnavailable
+    from .crosscheck import crosscheck
+    from .dataset import parse_frame_range
+    from .pipeline import load_dataset_config
+
+    frames = parse_frame_range(args.frames, load_dataset_config(args.data).dataset.frames)
+    thresholds = {"mask_iou_min": args.min_iou} if args.min_iou is not None else None
+    try:
+        rep = crosscheck(args.data, frames, Path(args.out) if args.out else None, thresholds)
+    except BackendUnavailable as exc:
+        print(f"cpdgen crosscheck: {exc}", file=sys.stderr)
+        return EXIT_FAIL
+    summary = {k: v for k, v in rep.items() if k not in ("frames",)}
+    print(json.dumps(summary, indent=2, default=str)[:4000])
+    return EXIT_OK if rep.get("passed") else EXIT_FAIL
+
+
 COMMANDS = {
+    "crosscheck": _cmd_crosscheck,
     "export": _cmd_export,
     "stats": _cmd_stats,
     "launch": _cmd_launch,

@@ -22,4 +22,6 @@ if [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; then
   .venv/bin/python -m pip install -q --no-deps -e .
   echo "$want" > "$stamp"
 fi
+# Mitsuba's fast variant (llvm_ad_rgb) needs Debian's LLVM 19; without it Mitsuba falls back to scalar_rgb.
+bash scripts/install_llvm.sh | tail -n 1
 .venv/bin/python -c "import cpdgen, numpy; print('cpdgen', cpdgen.__version__, 'ready in .venv (numpy', numpy.__version__ + ')')"

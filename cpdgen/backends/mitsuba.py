@@ -1,0 +1,731 @@
+"""Mitsuba 3 render backend: the same frame spec, the same physical conventions as the Blender backend.
+
+The scene is built once per (backend, with/without Earth) and each frame only updates parameters through
+``mi.traverse``: the vertex positions and normals of each target part (a few hundred vertices each: posing in
+numpy and re-uploading costs well under a millisecond, and the BVH of ~1000 triangles rebuilds in microseconds),
+the sun's direction and irradiance, the Earth's (and cloud shell's) transform, and the camera's field of view
+and principal point. Nothing is rebuilt per frame. ``mitsuba`` is imported lazily, only by this module.
+
+World frame
+-----------
+As in the Blender backend, the world frame *is* cpdgen's OpenCV camera frame (``cam``): the camera sits at the
+origin, so every vector of a :class:`~cpdgen.frame.FrameSpec` is used as is.
+
+Camera
+------
+Mitsuba's ``perspective`` sensor looks down its local +z with +y up and +x to the *left* of the image, so the
+camera-to-world transform is ``diag(-1, -1, 1)`` (a rotation by pi about z; OpenCV's +x right, +y down). A film
+position sample ``s in [0, 1]^2`` (pixel (row i, col j) spans ``s_x in [j, j + 1] / W``) becomes the ray through
+the near-plane point ``sample_to_camera(s + o)`` with ``o`` = ``principal_point_offset_x/y``; without offset the
+ray at ``s = (0.5, 0.5)`` is the optical axis and ``fov`` (``fov_axis = 'x'``) spans the film's width, square
+pixels. OpenCV puts pixel centre ``u = j`` at ``s_x = (u + 0.5) / W``, so the ray direction is
+``x / z = (s_x W - 0.5 - cx) / fx`` exactly when::
+
+    fov_x = 2 atan(W / (2 fx))                         (degrees in the plugin)
+    principal_point_offset_x = ((W - 1) / 2 - cx) / W   (units of the image width)
+    principal_point_offset_y = ((H - 1) / 2 - cy) / H   (units of the image height)
+
+and ``fy = fx`` (the sensor has square pixels). Tested by rendering a small emissive sphere at known camera-frame
+positions with ``cx, cy`` off-centre: the image centroid lands on the analytic one within hundredths of a pixel.
+``fx != fy``, skew and lens distortion are rendered as a square-pixel pinhole image on a canvas with a border
+(:func:`cpdgen.backends.distort.pinhole_canvas`) and warped to the requested camera, exactly as the Blender
+backend does (colour bilinear, ids and depth nearest).
+
+Exact labels
+------------
+Part index and depth come from a second, 1-sample render with the ``aov`` integrator (``position`` and
+``shape_index``) through a sensor with a *jitter-free* ``stratified`` sampler and a ``box`` filter: its one
+sample per pixel is the pixel centre, so each pixel holds the first hit of the ray through its centre (not
+sample-averaged). ``shape_index`` is mapped to parts *by shape* (the index in ``scene.shapes()`` + 1 in scalar
+variants, the shape's registry id in JIT variants; both computed from the loaded scene, never assumed). Depth is
+the camera-frame z of the hit position, i.e. **planar** depth (the aov ``depth`` would be the ray length).
+
+Variants
+--------
+``llvm_ad_rgb`` when an LLVM >= 19 shared library is found (``DRJIT_LIBLLVM_PATH``, else ``dpkg -L libllvm19``,
+else the usual library folders; the path is put in ``DRJIT_LIBLLVM_PATH`` before mitsuba is imported), else
+``scalar_rgb``; ``cuda_ad_rgb`` when ``render.device`` is ``cuda``/``optix`` and Dr.Jit finds a CUDA device.
+``variant=`` or ``$CPDGEN_MITSUBA_VARIANT`` overrides. The variant used is logged and in ``info["variant"]``.
+
+See ``docs/mitsuba_backend.md`` for materials, the Earth and what differs from Blender.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import glob
+import importlib
+import importlib.util
+import logging
+import math
+import os
+import shutil
+import subprocess
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import cv2
+import numpy as np
+
+from ..frame import EARTH_PART, FrameSpec, RenderResult
+from . import BackendUnavailable
+from .distort import distort_image, has_distortion, pinhole_canvas
+
+if TYPE_CHECKING:
+    import trimesh
+
+    from ..assets import AssetMeta
+    from ..config import RenderConfig
+    from ..scenes import SceneMeta
+
+log = logging.getLogger(__name__)
+
+__all__ = [
+    "LLVM_MIN_MAJOR",
+    "MitsubaBackend",
+    "camera_parameters",
+    "choose_variant",
+    "corner_mesh",
+    "find_libllvm",
+]
+
+INSTALL_HINT = "pip install 'cpdgen[mitsuba]'  (mitsuba==3.9.1)"
+#: Oldest LLVM that drjit 1.5 JIT-compiles Mitsuba's kernels with (LLVM 15 aborts: "Cannot select fminimum").
+LLVM_MIN_MAJOR = 19
+LLVM_MAX_MAJOR = 30
+#: Environment variable that overrides the variant (``scalar_rgb``, ``llvm_ad_rgb``, ``cuda_ad_rgb``, ``auto``).
+VARIANT_ENV = "CPDGEN_MITSUBA_VARIANT"
+VARIANTS = ("scalar_rgb", "llvm_ad_rgb", "cuda_ad_rgb")
+#: Camera clip range, metres (as the Blender backend: target 1-100 m, Earth's far limb up to ~1e7 m).
+CLIP_START_M = 0.01
+CLIP_END_M = 1.0e9
+#: Camera-to-world rotation of Mitsuba's camera (x left, y up, z forward) in the OpenCV camera frame.
+R_CV_FROM_MITSUBA_CAM = np.diag([-1.0, -1.0, 1.0])
+#: Auto-smooth angle of the target meshes (the Blender backend's ``set_sharp_from_angle``), degrees.
+SMOOTH_ANGLE_DEG = 30.0
+_FAR_AWAY = np.array([0.0, 0.0, -1.0e7])
+
+
+# ------------------------------------------------------------------------------------------------ variant
+def find_libllvm() -> str | None:
+    """Path of an LLVM >= :data:`LLVM_MIN_MAJOR` shared library for Dr.Jit, or None.
+
+    Order: ``$DRJIT_LIBLLVM_PATH`` (trusted as is), ``dpkg -L libllvm<N>`` (Debian/Ubuntu, newest N first), then
+    ``libLLVM.so.<N>*`` / ``libLLVM-<N>*.so*`` in the usual library folders and ``/usr/lib/llvm-<N>/lib``.
+    """
+    env = os.environ.get("DRJIT_LIBLLVM_PATH")
+    if env and Path(env).is_file():
+        return env
+    majors = range(LLVM_MAX_MAJOR, LLVM_MIN_MAJOR - 1, -1)
+    if shutil.which("dpkg"):
+        for n in majors:
+            try:
+                out = subprocess.run(
+                    ["dpkg", "-L", f"libllvm{n}"], capture_output=True, text=True, timeout=5, check=False
+                ).stdout
+            except (OSError, subprocess.SubprocessError):
+                break
+            for line in out.splitlines():
+                name = Path(line).name
+                if name.startswith(("libLLVM.so.", "libLLVM-")) and ".so" in name and Path(line).is_file():
+                    return line.strip()
+    dirs = sorted(glob.glob("/usr/lib/*-linux-gnu")) + ["/usr/lib", "/usr/lib64", "/usr/local/lib"]
+    for n in majors:
+        pats = [f"{d}/libLLVM.so.{n}*" for d in dirs] + [f"{d}/libLLVM-{n}*.so*" for d in dirs]
+        pats.append(f"/usr/lib/llvm-{n}/lib/libLLVM*.so*")
+        for pat in pats:
+            hits = sorted(p for p in glob.glob(pat) if Path(p).is_file())
+            if hits:
+                return hits[0]
+    return None
+
+
+def choose_variant(device: str = "auto", requested: str | None = None) -> tuple[str, str | None]:
+    """The Mitsuba variant to use, without importing mitsuba.
+
+    Args:
+        device: ``render.device`` (``auto``, ``cpu``, ``cuda``, ``optix``).
+        requested: explicit variant or ``auto``/None (then ``$CPDGEN_MITSUBA_VARIANT``, then automatic).
+
+    Returns:
+        ``(variant, libllvm path or None)``. Automatic choice: ``cuda_ad_rgb`` for device cuda/optix, else
+        ``llvm_ad_rgb`` when :func:`find_libllvm` finds a library, else ``scalar_rgb``. The CUDA and LLVM choices
+        are confirmed (or downgraded) after import by :class:`MitsubaBackend`.
+    """
+    req = (requested or os.environ.get(VARIANT_ENV) or "auto").strip()
+    if req not in ("auto", *VARIANTS):
+        raise ValueError(f"Mitsuba variant {req!r}: expected one of auto, {', '.join(VARIANTS)}")
+    lib = find_libllvm()
+    if req == "auto":
+        if device in ("cuda", "optix"):
+            return "cuda_ad_rgb", lib
+        return ("llvm_ad_rgb" if lib else "scalar_rgb"), lib
+    return req, lib
+
+
+def _import_mitsuba(variant: str, lib: str | None) -> tuple[Any, Any, str]:
+    """Import mitsuba + drjit with ``variant`` set; downgrade cuda -> llvm -> scalar when a backend is missing."""
+    if importlib.util.find_spec("mitsuba") is None:
+        raise BackendUnavailable(
+            f"the 'mitsuba' backend needs the Python module 'mitsuba', which is not installed: {INSTALL_HINT}"
+        )
+    if variant == "llvm_ad_rgb" and lib and "DRJIT_LIBLLVM_PATH" not in os.environ:
+        os.environ["DRJIT_LIBLLVM_PATH"] = lib  # read by drjit when its LLVM backend starts
+    try:
+        mi = importlib.import_module("mitsuba")
+        dr = importlib.import_module("drjit")
+    except Exception as exc:  # pragma: no cover - broken installs
+        raise BackendUnavailable(f"the 'mitsuba' backend could not import mitsuba ({exc}): {INSTALL_HINT}") from exc
+    if variant == "cuda_ad_rgb":
+        ok = False
+        with contextlib.suppress(Exception):
+            ok = bool(dr.has_backend(dr.JitBackend.CUDA))
+        if not ok:
+            log.warning("Mitsuba: no CUDA device for cuda_ad_rgb; trying the CPU variants")
+            variant = "llvm_ad_rgb" if lib else "scalar_rgb"
+    if variant == "llvm_ad_rgb":
+        version: tuple[int, ...] = (0,)
+        with contextlib.suppress(Exception):
+            if dr.has_backend(dr.JitBackend.LLVM):
+                version = tuple(dr.detail.llvm_version())
+        if version[0] < LLVM_MIN_MAJOR:
+            log.warning(
+                "Mitsuba: llvm_ad_rgb needs LLVM >= %d (found %s; install libllvm19 with scripts/install_llvm.sh "
+                "or set DRJIT_LIBLLVM_PATH): using scalar_rgb",
+                LLVM_MIN_MAJOR,
+                ".".join(map(str, version)) if version[0] else "none",
+            )
+            variant = "scalar_rgb"
+    if variant not in mi.variants():
+        raise BackendUnavailable(f"this mitsuba build has no variant {variant!r} (it has {mi.variants()})")
+    mi.set_variant(variant)
+    return mi, dr, variant
+
+
+# ------------------------------------------------------------------------------------------------ geometry
+def camera_parameters(K: np.ndarray, width: int, height: int) -> dict[str, float]:
+    """Mitsuba ``perspective`` parameters of an OpenCV camera matrix with square pixels (see the module docstring).
+
+    Args:
+        K: (3, 3) camera matrix, pixels (OpenCV pixel-centre convention); ``K[0, 0]`` is used as the focal length.
+        width, height: image size, pixels.
+
+    Returns:
+        ``{"x_fov": degrees, "principal_point_offset_x": ..., "principal_point_offset_y": ...}``.
+    """
+    fx, cx, cy = float(K[0, 0]), float(K[0, 2]), float(K[1, 2])
+    return {
+        "x_fov": math.degrees(2.0 * math.atan(width / (2.0 * fx))),
+        "principal_point_offset_x": ((width - 1) / 2.0 - cx) / width,
+        "principal_point_offset_y": ((height - 1) / 2.0 - cy) / height,
+    }
+
+
+def _box_uv(vertices: np.ndarray, faces: np.ndarray, tile_m: float = 1.0) -> np.ndarray:
+    """(F*3, 2) per-corner UVs by box projection (the Blender backend's fallback for meshes without UVs)."""
+    tri = vertices[faces]
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    dom = np.argmax(np.abs(n), axis=1)
+    keep = np.array([[1, 2], [0, 2], [0, 1]])[dom]
+    uv = np.take_along_axis(tri, keep[:, None, :].repeat(3, axis=1), axis=2)
+    return (uv / tile_m).reshape(-1, 2)
+
+
+def corner_mesh(
+    mesh: trimesh.Trimesh, smooth_angle_deg: float = SMOOTH_ANGLE_DEG
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Split a mesh into face corners with auto-smooth normals and per-corner UVs.
+
+    A corner's normal is the area-weighted mean of the normals of the faces around its vertex that are within
+    ``smooth_angle_deg`` of its own face (Blender's smooth shading with sharp edges above 30 degrees).
+
+    Returns:
+        ``(vertices (3F, 3), normals (3F, 3), uv (3F, 2), faces (F, 3))`` float64 / int64, part rest frame
+        (metres); ``uv`` in Mitsuba's convention (``v = 0`` at the top row of a texture: the mesh's OpenGL ``v``
+        flipped); faces index the corners ``3f, 3f + 1, 3f + 2``.
+    """
+    v = np.asarray(mesh.vertices, dtype=np.float64)
+    f = np.asarray(mesh.faces, dtype=np.int64)
+    F = len(f)
+    tri = v[f]
+    cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    area2 = np.linalg.norm(cross, axis=1)
+    fn = np.divide(cross, area2[:, None], out=np.zeros_like(cross), where=area2[:, None] > 0)
+    corner_v = f.ravel()
+    corner_f = np.repeat(np.arange(F), 3)
+    # faces around each vertex, padded with -1
+    order = np.argsort(corner_v, kind="stable")
+    counts = np.bincount(corner_v, minlength=len(v))
+    deg = int(counts.max()) if counts.size else 0
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    vf = np.full((len(v), max(deg, 1)), -1, dtype=np.int64)
+    rank = np.arange(len(corner_v)) - starts[corner_v[order]]
+    vf[corner_v[order], rank] = corner_f[order]
+    G = vf[corner_v]  # (3F, deg)
+    valid = G >= 0
+    Gc = np.where(valid, G, 0)
+    dots = np.einsum("cdk,ck->cd", fn[Gc], fn[corner_f])
+    ok = valid & (dots >= math.cos(math.radians(smooth_angle_deg)) - 1e-9)
+    n = np.einsum("cd,cdk->ck", ok * area2[Gc], fn[Gc])
+    norm = np.linalg.norm(n, axis=1)
+    n = np.where(norm[:, None] > 0, n / np.maximum(norm, 1e-300)[:, None], fn[corner_f])
+    uv_src = getattr(getattr(mesh, "visual", None), "uv", None)
+    if uv_src is not None and len(uv_src) == len(v):
+        uv = np.asarray(uv_src, dtype=np.float64)[corner_v]
+    else:
+        uv = _box_uv(v, f)
+    uv = np.stack([uv[:, 0], 1.0 - uv[:, 1]], axis=1)
+    return v[corner_v], n, uv, np.arange(3 * F, dtype=np.int64).reshape(F, 3)
+
+
+def _frame_from_z(z: np.ndarray) -> np.ndarray:
+    """(3, 3) rotation whose third column is unit ``z``."""
+    z = np.asarray(z, dtype=np.float64)
+    z = z / np.linalg.norm(z)
+    helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = np.cross(helper, z)
+    x /= np.linalg.norm(x)
+    return np.stack([x, np.cross(z, x), z], axis=-1)
+
+
+def _mat4(R: np.ndarray, t: np.ndarray) -> np.ndarray:
+    M = np.eye(4)
+    M[:3, :3] = R
+    M[:3, 3] = t
+    return M
+
+
+def _rot_z(angle: float) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+@dataclass
+class _Part:
+    name: str
+    index: int  # 1..P
+    material: str
+    vertices: np.ndarray  # (3F, 3) rest frame
+    normals: np.ndarray  # (3F, 3)
+    uv: np.ndarray  # (3F, 2)
+    faces: np.ndarray  # (F, 3)
+
+
+@dataclass
+class _SceneState:
+    scene: Any
+    params: Any
+    has_earth: bool
+    has_clouds: bool
+    lut: np.ndarray  # shape_index -> part value (uint8)
+    cache: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class _Sensors:
+    color: Any
+    label: Any
+    color_params: Any
+    label_params: Any
+    current: dict[str, float] = field(default_factory=dict)
+
+
+class MitsubaBackend:
+    """Mitsuba 3 renderer for one target asset in one scene (same frame spec and result as the Blender backend).
+
+    Args:
+        render: renderer settings (samples, bounces, threads, device, quality). ``denoise`` and
+            ``adaptive_threshold`` are Cycles features and are ignored (logged once).
+        asset: target asset; meshes from :func:`cpdgen.mesh.load_part_meshes` unless ``meshes``.
+        scene: scene (Earth, clouds, sun / lamp, background).
+        meshes: optional part name -> ``trimesh.Trimesh`` (body frame, hinge angle 0, metres).
+        variant: ``scalar_rgb``, ``llvm_ad_rgb``, ``cuda_ad_rgb`` or ``auto`` (default: ``$CPDGEN_MITSUBA_VARIANT``,
+            else automatic, see :func:`choose_variant`).
+    """
+
+    name = "mitsuba"
+
+    def __init__(
+        self,
+        render: RenderConfig,
+        asset: AssetMeta,
+        scene: SceneMeta,
+        *,
+        meshes: dict[str, trimesh.Trimesh] | None = None,
+        variant: str | None = None,
+    ) -> None:
+        t0 = time.perf_counter()
+        want, lib = choose_variant(render.device, variant)
+        self._mi, self._dr, self.variant = _import_mitsuba(want, lib)
+        self.llvm_path = os.environ.get("DRJIT_LIBLLVM_PATH") if self.variant.startswith("llvm") else None
+        self.device = "CUDA" if self.variant.startswith("cuda") else "CPU"
+        self.render_config = render
+        self.asset = asset
+        self.scene_meta = scene
+        self.part_names: tuple[str, ...] = tuple(p.name for p in asset.parts)
+        self._closed = False
+        if render.threads > 0 and not self.variant.startswith("cuda"):
+            self._dr.set_thread_count(int(render.threads))
+        if render.denoise != "none" or render.adaptive_threshold > 0:
+            log.info("Mitsuba backend: render.denoise / adaptive_threshold are Cycles options and are ignored")
+        if meshes is None:
+            from ..mesh import load_part_meshes
+
+            meshes = load_part_meshes(asset)
+        missing = [n for n in self.part_names if n not in meshes]
+        if missing:
+            raise ValueError(f"asset {asset.name!r}: no mesh for parts {missing}; meshes have {sorted(meshes)}")
+        self._parts = [
+            _Part(p.name, i, p.material, *corner_mesh(meshes[p.name])) for i, p in enumerate(asset.parts, start=1)
+        ]
+        self._hinged = {p.name for p in asset.hinged_parts}
+        self._scenes: dict[bool, _SceneState] = {}
+        self._sensors: dict[tuple[int, int], _Sensors] = {}
+        mi = self._mi
+        depth = int(render.max_bounces) + 2  # Cycles' N bounces: camera vertex + N + 1 surface vertices
+        self._path = mi.load_dict({"type": "path", "max_depth": depth, "hide_emitters": False})
+        # volpath evaluates the null transmission of the cloud shell's mask BSDF along shadow rays (path does not)
+        self._volpath = mi.load_dict({"type": "volpath", "max_depth": depth, "hide_emitters": False})
+        self._aov = mi.load_dict({"type": "aov", "aovs": "pp:position,si:shape_index"})
+        self._textures: dict[str, Any] = {}
+        self._warned: set[str] = set()
+        self.build_seconds = time.perf_counter() - t0
+        log.info(
+            "Mitsuba %s backend ready in %.2f s (variant %s%s)",
+            mi.__version__,
+            self.build_seconds,
+            self.variant,
+            f", LLVM {self.llvm_path}" if self.llvm_path else "",
+        )
+
+    # ------------------------------------------------------------------------------------------ helpers
+    def _use_variant(self) -> None:
+        if self._mi.variant() != self.variant:
+            self._mi.set_variant(self.variant)
+
+    @contextlib.contextmanager
+    def _log_level(self, level: str) -> Iterator[None]:
+        """Temporarily change Mitsuba's log level (the sphere warns about float32 round-off in its transform)."""
+        mi = self._mi
+        old = mi.log_level()
+        mi.set_log_level(getattr(mi.LogLevel, level))
+        try:
+            yield
+        finally:
+            mi.set_log_level(old)
+
+    def _warn_once(self, key: str, msg: str, *args: Any) -> None:
+        if key not in self._warned:
+            self._warned.add(key)
+            log.warning(msg, *args)
+
+    # ------------------------------------------------------------------------------------------ build
+    def _make_mesh(self, key: str, part: _Part, bsdf: Any, emitter: Any | None) -> Any:
+        mi = self._mi
+        props = mi.Properties()
+        props["bsdf"] = bsdf
+        if emitter is not None:
+            props["emitter"] = emitter
+        nv, nf = len(part.vertices), len(part.faces)
+        mesh = mi.Mesh(key, nv, nf, props=props, has_vertex_normals=True, has_vertex_texcoords=True)
+        p = mi.traverse(mesh)
+        Tf = type(p["vertex_positions"])
+        p["vertex_positions"] = Tf(np.ascontiguousarray(part.vertices, dtype=np.float32).ravel())
+        p["vertex_normals"] = Tf(np.ascontiguousarray(part.normals, dtype=np.float32).ravel())
+        p["vertex_texcoords"] = Tf(np.ascontiguousarray(part.uv, dtype=np.float32).ravel())
+        p["faces"] = type(p["faces"])(np.ascontiguousarray(part.faces, dtype=np.uint32).ravel())
+        p.update()
+        return mesh
+
+    def _earth_maps(self) -> tuple[Path | None, Any | None]:
+        if "earth" not in self._textures:
+            from .blender_earth import earth_texture_paths
+            from .mitsuba_materials import earth_roughness_map
+
+            color, aux = earth_texture_paths()
+            rough = None
+            if aux is not None:
+                try:
+                    rough = self._mi.Bitmap(earth_roughness_map(str(aux)))
+                except OSError as exc:
+                    log.warning("Earth roughness map unavailable (%s): roughness 0.8 everywhere", exc)
+            self._textures["earth"] = (color, rough)
+        return self._textures["earth"]
+
+    def _build_scene(self, with_earth: bool) -> _SceneState:
+        from .mitsuba_materials import cloud_bsdf, cloud_coverage_map, earth_bsdf, target_bsdf, texture_paths
+
+        mi = self._mi
+        t0 = time.perf_counter()
+        sm = self.scene_meta
+        d: dict[str, Any] = {"type": "scene"}
+        textures = texture_paths(self.asset.root)
+        bsdfs: dict[str, Any] = {}
+        for part in self._parts:
+            kind = part.material
+            if kind not in bsdfs:
+                bsdfs[kind] = mi.load_dict(target_bsdf(kind, textures))
+            emitter = None
+            if kind == "emission":
+                emitter = mi.load_dict({"type": "area", "radiance": {"type": "rgb", "value": [1.0, 1.0, 1.0]}})
+            key = f"part{part.index}"
+            d[key] = self._make_mesh(key, part, bsdfs[kind], emitter)
+        if sm.sun:
+            d["sun"] = {
+                "type": "directional",
+                "direction": [0.0, 0.0, 1.0],
+                "irradiance": {"type": "rgb", "value": [1.0, 1.0, 1.0]},
+            }
+        if sm.lamp is not None:
+            # Cycles' point lamp of power P (W) radiates P / (4 pi) W/sr
+            inten = float(sm.lamp.power_w) / (4.0 * math.pi)
+            d["lamp"] = {
+                "type": "point",
+                "position": [float(x) for x in sm.lamp.position_cam_m],
+                "intensity": {"type": "rgb", "value": [inten] * 3},
+            }
+        if sm.world_strength > 0:
+            d["world"] = {"type": "constant", "radiance": {"type": "rgb", "value": float(sm.world_strength)}}
+        has_clouds = False
+        if with_earth:
+            color, rough = self._earth_maps()
+            far = mi.ScalarTransform4f().translate(_FAR_AWAY.tolist())
+            d["earth"] = {"type": "sphere", "to_world": far, "bsdf": earth_bsdf(color, rough)}
+            quality = self.render_config.quality
+            if quality in ("standard", "high") and sm.clouds:
+                cov = mi.Bitmap(cloud_coverage_map())
+                d["clouds"] = {"type": "sphere", "to_world": far, "bsdf": cloud_bsdf(cov)}
+                has_clouds = True
+            if quality in ("standard", "high"):
+                self._warn_once(
+                    "atmo", "Mitsuba backend: no atmosphere shell (the Blender backend adds a limb glow / volume)"
+                )
+        with self._log_level("Error"):
+            scene = mi.load_dict(d, optimize=False)
+        params = mi.traverse(scene)
+        lut = self._shape_lut(scene)
+        st = _SceneState(scene, params, with_earth, has_clouds, lut)
+        log.info(
+            "Mitsuba scene (%s Earth) built in %.2f s", "with" if with_earth else "without", time.perf_counter() - t0
+        )
+        return st
+
+    def _shape_lut(self, scene: Any) -> np.ndarray:
+        """``shape_index`` aov value -> part value (0 background, 1..P, 255 Earth), mapped by shape."""
+        mi, dr = self._mi, self._dr
+        shapes = list(scene.shapes())
+        if dr.is_jit_v(mi.Float):
+            ids = [int(np.asarray(dr.reinterpret_array(mi.UInt32, mi.ShapePtr(s))).ravel()[0]) for s in shapes]
+        else:
+            ids = list(range(1, len(shapes) + 1))
+        lut = np.zeros(max(ids, default=0) + 1, dtype=np.uint8)
+        for sid, s in zip(ids, shapes):
+            key = s.id()
+            if key.startswith("part"):
+                lut[sid] = int(key[4:])
+            elif key in ("earth", "clouds"):
+                lut[sid] = EARTH_PART
+            else:  # pragma: no cover - every shape is named by _build_scene
+                raise RuntimeError(f"unexpected shape {key!r} in the Mitsuba scene")
+        return lut
+
+    def _sensor_pair(self, width: int, height: int) -> _Sensors:
+        key = (int(width), int(height))
+        if key not in self._sensors:
+            mi = self._mi
+            from .mitsuba_materials import CYCLES_FILTER_STDDEV_PX
+
+            def make(sampler: dict[str, Any], rfilter: dict[str, Any]) -> Any:
+                return mi.load_dict(
+                    {
+                        "type": "perspective",
+                        "fov_axis": "x",
+                        "fov": 40.0,
+                        "near_clip": CLIP_START_M,
+                        "far_clip": CLIP_END_M,
+                        "to_world": mi.ScalarTransform4f(_mat4(R_CV_FROM_MITSUBA_CAM, np.zeros(3))),
+                        "sampler": sampler,
+                        "film": {
+                            "type": "hdrfilm",
+                            "width": key[0],
+                            "height": key[1],
+                            "pixel_format": "rgb",
+                            "component_format": "float32",
+                            "rfilter": rfilter,
+                        },
+                    }
+                )
+
+            color = make(
+                {"type": "multijitter", "sample_count": int(self.render_config.samples)},
+                {"type": "gaussian", "stddev": CYCLES_FILTER_STDDEV_PX},
+            )
+            label = make({"type": "stratified", "sample_count": 1, "jitter": False}, {"type": "box"})
+            self._sensors[key] = _Sensors(color, label, mi.traverse(color), mi.traverse(label))
+        return self._sensors[key]
+
+    # ------------------------------------------------------------------------------------------ per frame
+    def _setup_camera(self, sensors: _Sensors, K: np.ndarray, width: int, height: int) -> None:
+        want = camera_parameters(K, width, height)
+        if sensors.current == want:
+            return
+        for p in (sensors.color_params, sensors.label_params):
+            for k, v in want.items():
+                p[k] = v
+            p.update()
+        sensors.current = want
+
+    def _pose(self, st: _SceneState, spec: FrameSpec) -> None:
+        from ..mesh import part_transforms
+
+        mi = self._mi
+        p = st.params
+        R = np.asarray(spec.R_cam_from_body, dtype=np.float64)
+        t = np.asarray(spec.t_cam_body_m, dtype=np.float64)
+        angles = {k: float(v) for k, v in spec.panel_angles_rad.items() if k in self._hinged}
+        T = part_transforms(self.asset, angles)
+        for part in self._parts:
+            Tp = T[part.name]
+            A = R @ Tp[:3, :3]
+            b = R @ Tp[:3, 3] + t
+            key = f"part{part.index}"
+            Tf = type(p[f"{key}.vertex_positions"])
+            p[f"{key}.vertex_positions"] = Tf(np.ascontiguousarray(part.vertices @ A.T + b, dtype=np.float32).ravel())
+            p[f"{key}.vertex_normals"] = Tf(np.ascontiguousarray(part.normals @ A.T, dtype=np.float32).ravel())
+        if self.scene_meta.sun:
+            from ..sun import blackbody_rgb
+
+            s = np.asarray(spec.sun.direction_cam, dtype=np.float64)
+            s = s / np.linalg.norm(s)
+            # a directional emitter shines along to_world * (0, 0, 1): the light travels along -s
+            p["sun.to_world"] = mi.ScalarTransform4f(_mat4(_frame_from_z(-s), np.zeros(3)))
+            key = (float(spec.sun.irradiance_w_m2), float(spec.sun.temperature_k))
+            if st.cache.get("sun") != key:
+                rgb = np.clip(blackbody_rgb(key[1]), 0.0, None) * key[0]
+                p["sun.irradiance.value"] = type(p["sun.irradiance.value"])(*(float(x) for x in rgb))
+                st.cache["sun"] = key
+        if st.has_earth and spec.earth is not None:
+            e = spec.earth
+            Re = float(e.radius_m)
+            Rz = np.asarray(e.R_cam_from_earth, dtype=np.float64)
+            c = np.asarray(e.centre_cam_m, dtype=np.float64)
+            p["earth.to_world"] = mi.ScalarTransform4f(_mat4(Rz * Re, c))
+            if st.has_clouds:
+                r_c = Re + float(self.scene_meta.cloud_altitude_km) * 1e3
+                Rc = Rz @ _rot_z(float(e.cloud_rotation_rad))
+                p["clouds.to_world"] = mi.ScalarTransform4f(_mat4(Rc * r_c, c))
+        with self._log_level("Error"):
+            p.update()
+
+    def render(self, spec: FrameSpec) -> RenderResult:
+        """Render one frame.
+
+        Args:
+            spec: the frame (OpenCV camera frame = Mitsuba world frame); panels are posed from
+                ``spec.panel_angles_rad`` (the sampler's sun-tracking angles; no Locked Track here).
+
+        Returns:
+            :class:`RenderResult`: colour (H, W, 3) float32 linear Rec.709 (radiance, W/m^2/sr per unit of the sun's
+            luminance-normalised colour, as the Blender backend), part_index (H, W) uint8 (exact first hit of the
+            pixel-centre ray: 0 background, 1..P parts in asset order, 255 Earth / clouds), planar depth (H, W)
+            float32 metres (camera z; inf on background), ``render_seconds`` (colour + label renders) and info
+            (``variant``, ``mitsuba_version``, ``samples``, ``device``, ``warp``, ``color_seconds``,
+            ``label_seconds`` ...).
+        """
+        if self._closed:
+            raise RuntimeError("this MitsubaBackend is closed")
+        mi = self._mi
+        self._use_variant()
+        t_frame = time.perf_counter()
+        W, H = int(spec.width), int(spec.height)
+        K = np.asarray(spec.K, dtype=np.float64)
+        dist = np.asarray(spec.dist_coeffs, dtype=np.float64)
+        warp = has_distortion(dist) or abs(K[0, 0] - K[1, 1]) > 1e-9 * K[0, 0] or abs(K[0, 1]) > 0
+        if warp:
+            Kr, Wr, Hr = pinhole_canvas(K, dist, W, H, square_pixels=True)
+        else:
+            Kr, Wr, Hr = K, W, H
+        with_earth = spec.earth is not None and bool(self.scene_meta.earth)
+        if spec.earth is not None and not self.scene_meta.earth:
+            self._warn_once("earth", "frame has an Earth but scene %r has none: not rendered", self.scene_meta.name)
+        if with_earth not in self._scenes:
+            self._scenes[with_earth] = self._build_scene(with_earth)
+        st = self._scenes[with_earth]
+        sensors = self._sensor_pair(Wr, Hr)
+        self._setup_camera(sensors, Kr, Wr, Hr)
+        self._pose(st, spec)
+        rc = self.render_config
+        t0 = time.perf_counter()
+        integrator = self._volpath if st.has_clouds else self._path
+        img = mi.render(
+            st.scene, sensor=sensors.color, integrator=integrator, spp=int(rc.samples), seed=int(spec.index) % (2**31)
+        )
+        color = np.array(img, dtype=np.float32)[..., :3]
+        t1 = time.perf_counter()
+        aov = np.array(mi.render(st.scene, sensor=sensors.label, integrator=self._aov, spp=1, seed=0), dtype=np.float32)
+        t2 = time.perf_counter()
+        z = aov[..., 2]
+        sid = np.rint(aov[..., 3]).astype(np.int64)
+        known = (sid >= 0) & (sid < len(st.lut))
+        if not known.all():
+            self._warn_once("sid", "Mitsuba returned unknown shape ids %s: labelled background", np.unique(sid[~known]))
+        part = np.where(known, st.lut[np.clip(sid, 0, len(st.lut) - 1)], 0).astype(np.uint8)
+        depth = np.where(part != 0, z, np.inf).astype(np.float32)
+        if warp:
+            color = distort_image(color, K, dist, cv2.INTER_LINEAR, (W, H), Kr, 0.0)
+            part = distort_image(part, K, dist, cv2.INTER_NEAREST, (W, H), Kr, 0.0)
+            depth = distort_image(depth, K, dist, cv2.INTER_NEAREST, (W, H), Kr, np.inf)
+        info: dict[str, Any] = {
+            "mitsuba_version": mi.__version__,
+            "drjit_version": self._dr.__version__,
+            "variant": self.variant,
+            "device": self.device,
+            "samples": int(rc.samples),
+            "max_bounces": int(rc.max_bounces),
+            "quality": rc.quality,
+            "integrator": "volpath" if st.has_clouds else "path",
+            "sampler": "multijitter",
+            "panel_mode": "spec",
+            "clouds": bool(st.has_clouds),
+            "atmosphere": False,
+            "warp": bool(warp),
+            "render_size": [int(Wr), int(Hr)],
+            "color_seconds": t1 - t0,
+            "label_seconds": t2 - t1,
+            "frame_seconds": time.perf_counter() - t_frame,
+        }
+        if self.llvm_path:
+            info["llvm_path"] = self.llvm_path
+        return RenderResult(
+            color=np.ascontiguousarray(color, dtype=np.float32),
+            part_index=np.ascontiguousarray(part),
+            depth=np.ascontiguousarray(depth, dtype=np.float32),
+            part_names=self.part_names,
+            backend=self.name,
+            render_seconds=t2 - t0,
+            info=info,
+        )
+
+    def close(self) -> None:
+        """Drop the scenes, sensors and textures (Dr.Jit frees the memory when the last reference goes)."""
+        if self._closed:
+            return
+        self._closed = True
+        self._scenes.clear()
+        self._sensors.clear()
+        self._textures.clear()
+        self._path = self._volpath = self._aov = None
+        with contextlib.suppress(Exception):
+            import gc
+
+            gc.collect()
+            self._dr.flush_malloc_cache()
+
+    def __enter__(self) -> MitsubaBackend:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

@@ -1,0 +1,280 @@
+"""Plugin dicts of the Mitsuba backend: target materials, Earth, clouds; film filter (no mitsuba import here).
+
+Every function returns a plain ``dict`` for ``mitsuba.load_dict`` (or numpy data for a ``mi.Bitmap``), so this
+module imports neither mitsuba nor bpy. The materials approximate the Cycles shader graphs of
+:mod:`cpdgen.backends.blender_materials` with Mitsuba's ``principled`` BSDF (same base colours, metalness,
+roughness -- both renderers map ``roughness`` to a GGX alpha of ``roughness**2`` -- and the same textures); what
+cannot be matched is listed in ``docs/mitsuba_backend.md``.
+
+Units: metres; colours are linear Rec.709 (Mitsuba's ``rgb`` variants work in linear sRGB primaries, 8-bit
+colour textures are decoded from sRGB, ``raw`` textures are used as stored).
+"""
+
+from __future__ import annotations
+
+import functools
+import logging
+import math
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .blender_materials import ALUMINIUM_F0, GOLD_F0, MATERIAL_NAMES, TEXTURE_FILES
+
+log = logging.getLogger(__name__)
+
+__all__ = [
+    "CYCLES_FILTER_STDDEV_PX",
+    "cloud_bsdf",
+    "cloud_coverage_map",
+    "earth_bsdf",
+    "earth_roughness_map",
+    "target_bsdf",
+]
+
+#: Standard deviation (pixels) of Cycles' default pixel filter (Blackman-Harris, width 1.5 px), used for
+#: Mitsuba's ``gaussian`` reconstruction filter so that both renders have the same sharpness.
+CYCLES_FILTER_STDDEV_PX = 0.2078
+
+#: Blender's solar-cell bump node: Distance 0.002 m at Strength 0.6 -> Mitsuba ``bumpmap`` scale (metres of relief
+#: for a height texture value of 1).
+SOLAR_CELL_BUMP_M = 0.002 * 0.6
+
+#: Disney clearcoat gloss for Blender's coat roughness 0.04 (alpha = 0.04**2; Mitsuba: alpha = lerp(0.1, 0.001, g)).
+SOLAR_CELL_COAT_GLOSS = (0.1 - 0.04**2) / (0.1 - 0.001)
+
+
+def _rgb(c: Any) -> dict[str, Any]:
+    return {"type": "rgb", "value": [float(x) for x in list(c)[:3]]}
+
+
+def _bitmap(path: Path, raw: bool, **extra: Any) -> dict[str, Any]:
+    return {"type": "bitmap", "filename": str(path), "raw": bool(raw), "filter_type": "bilinear", **extra}
+
+
+def _principled(base: Any, **kw: Any) -> dict[str, Any]:
+    d: dict[str, Any] = {"type": "principled", "base_color": base if isinstance(base, dict) else _rgb(base)}
+    d.update({k: float(v) for k, v in kw.items()})
+    return d
+
+
+def target_bsdf(kind: str, textures: dict[str, Path | None]) -> dict[str, Any]:
+    """Mitsuba BSDF dict of a target material (names of :data:`~cpdgen.backends.blender_materials.MATERIAL_NAMES`).
+
+    All target BSDFs are wrapped in ``twosided`` (Cycles shades both sides of a face; Mitsuba's BSDFs are black
+    from behind). ``emission`` is handled by the backend (an ``area`` emitter of radiance 1 on a black BSDF).
+
+    Args:
+        kind: material name; unknown names give ``default`` (warning).
+        textures: texture key (:data:`~cpdgen.backends.blender_materials.TEXTURE_FILES`) -> file, or None when
+            missing (plain colour, with a warning, as the Blender backend does).
+
+    Returns:
+        plugin dict for ``mi.load_dict``.
+    """
+    if kind not in MATERIAL_NAMES:
+        log.warning("unknown material %r: using 'default'", kind)
+        kind = "default"
+    if kind == "emission":
+        return {"type": "diffuse", "reflectance": _rgb((0.0, 0.0, 0.0))}
+    if kind == "mli":
+        # gold-coated Kapton: a gold metal with the crumpled tangent-space normal map
+        bsdf: dict[str, Any] = _principled(GOLD_F0, metallic=1.0, roughness=0.28)
+        nm = textures.get("mli_normal")
+        if nm is not None and Path(nm).is_file():
+            bsdf = {"type": "normalmap", "normalmap": _bitmap(Path(nm), raw=True), "bsdf": bsdf}
+        else:
+            log.warning("MLI normal texture missing (%s): plain gold MLI", nm)
+    elif kind == "solar_cell":
+        col, hgt = textures.get("solar_cell_color"), textures.get("solar_cell_height")
+        have_col = col is not None and Path(col).is_file()
+        have_hgt = hgt is not None and Path(hgt).is_file()
+        if not (have_col and have_hgt):
+            log.warning("solar-cell textures missing (%s, %s): plain colour", col, hgt)
+        base = _bitmap(Path(col), raw=False) if have_col else _rgb((0.02, 0.03, 0.09))
+        # Cycles: IOR 1.5 dielectric base + a glossy coat (weight 1, roughness 0.04, IOR 1.5). Mitsuba's Disney
+        # clearcoat (fixed IOR 1.5, GTR1 lobe, weighted 0.25 as in Disney's model) is the closest lobe.
+        bsdf = _principled(
+            base, metallic=0.0, roughness=0.35, specular=0.5, clearcoat=1.0, clearcoat_gloss=SOLAR_CELL_COAT_GLOSS
+        )
+        if have_hgt:
+            bsdf = {"type": "bumpmap", "height": _bitmap(Path(hgt), raw=True), "scale": SOLAR_CELL_BUMP_M, "bsdf": bsdf}
+    elif kind == "sar_panel":
+        bsdf = _principled((0.045, 0.045, 0.05), metallic=0.0, roughness=0.45, specular=0.5)
+    elif kind == "metal":
+        bsdf = _principled(ALUMINIUM_F0, metallic=1.0, roughness=0.3)
+    else:
+        bsdf = _principled((0.5, 0.5, 0.5), metallic=0.0, roughness=0.5, specular=0.5)
+    return {"type": "twosided", "bsdf": bsdf}
+
+
+def texture_paths(asset_root: str | Path) -> dict[str, Path | None]:
+    """Texture key -> file, looked up as the Blender backend does: the asset's ``textures/`` folder first, then the
+    ``textures/`` folders of the shipped assets."""
+    from ..assets import ASSETS_DIR
+
+    roots = [Path(asset_root) / "textures"]
+    if ASSETS_DIR.is_dir():
+        roots += sorted(p / "textures" for p in ASSETS_DIR.iterdir() if (p / "textures").is_dir())
+    return {
+        key: next((r / fname for r in roots if (r / fname).is_file()), None) for key, fname in TEXTURE_FILES.items()
+    }
+
+
+# ------------------------------------------------------------------------------------------------ Earth
+@functools.lru_cache(maxsize=2)
+def earth_roughness_map(aux_path: str, width: int = 2700) -> np.ndarray:
+    """Roughness of the Earth surface from the auxiliary map (R: water mask): land 0.85, water 0.12 (Blender's mix).
+
+    Returns:
+        (width / 2, width, 1) float32, equirectangular (lon -180..180 left to right, north at the top).
+    """
+    import cv2
+
+    aux = cv2.imread(str(aux_path), cv2.IMREAD_COLOR)
+    if aux is None:
+        raise OSError(f"cannot read {aux_path}")
+    water = aux[..., 2].astype(np.float32) / 255.0  # BGR: red = water
+    water = cv2.resize(water, (width, width // 2), interpolation=cv2.INTER_AREA)
+    rough = 0.85 + (0.12 - 0.85) * water
+    return np.ascontiguousarray(rough[..., None], dtype=np.float32)
+
+
+def earth_bsdf(color_path: Path | None, roughness: Any | None) -> dict[str, Any]:
+    """Earth surface: Blue Marble colour, roughness from the water mask, dielectric of IOR 1.33.
+
+    The sphere's UV (Mitsuba ``sphere``: ``u = longitude / 2 pi`` from the Earth frame's +x towards +y, ``v =
+    colatitude / pi``; texture row 0 at ``v = 0``) is shifted by half a turn (``to_uv``) so that lon 0 samples the
+    middle of the map (Blue Marble runs lon -180..180 left to right, north at the top).
+
+    Args:
+        color_path: ``bmng.jpg`` or None (plain blue-grey, as the Blender backend).
+        roughness: a ``mi.Bitmap`` of :func:`earth_roughness_map` or None (0.8 everywhere).
+    """
+    shift = {"to_uv": _translate_uv(0.5)}
+    base = (
+        _bitmap(color_path, raw=False, wrap_mode="repeat", **shift)
+        if color_path is not None
+        else _rgb((0.08, 0.12, 0.2))
+    )
+    rough: Any = 0.8
+    if roughness is not None:
+        rough = {"type": "bitmap", "bitmap": roughness, "raw": True, "filter_type": "bilinear", **shift}
+    d: dict[str, Any] = {"type": "principled", "base_color": base, "metallic": 0.0, "eta": 1.33, "roughness": rough}
+    return d
+
+
+def _translate_uv(du: float) -> Any:
+    import mitsuba as mi  # only called by the backend, after it has imported mitsuba and set the variant
+
+    return mi.ScalarTransform3f().translate([du, 0.0])
+
+
+# ------------------------------------------------------------------------------------------------ clouds
+CLOUDS_VERSION = 1
+#: Standard deviation given to the fBm before the ramp (Blender's fBm noise factor has roughly this spread).
+CLOUD_NOISE_STD = 0.1
+
+
+def _value_noise_3d(p: np.ndarray, seed: int) -> np.ndarray:
+    """Smooth value noise in [0, 1] at points ``p`` (N, 3) float32: smoothstep-weighted trilinear interpolation of
+    pseudo-random values hashed (uint32) from the integer lattice corners."""
+    u32 = np.uint32
+    i0f = np.floor(p)
+    f = (p - i0f).astype(np.float32)
+    i0 = i0f.astype(np.int32).view(np.uint32)
+    w = f * f * (3.0 - 2.0 * f)
+    primes = (u32(73856093), u32(19349663), u32(83492791))
+    hc = [[i0[:, k] * primes[k], (i0[:, k] + u32(1)) * primes[k]] for k in range(3)]
+    s = u32((seed * 2654435761) & 0xFFFFFFFF)
+    out = np.zeros(len(p), np.float32)
+    for dx in (0, 1):
+        wx = w[:, 0] if dx else 1.0 - w[:, 0]
+        for dy in (0, 1):
+            wxy = wx * (w[:, 1] if dy else 1.0 - w[:, 1])
+            hxy = hc[0][dx] ^ hc[1][dy] ^ s
+            for dz in (0, 1):
+                h = hxy ^ hc[2][dz]
+                h ^= h >> u32(13)
+                h *= u32(1274126177)
+                h ^= h >> u32(16)
+                val = (h & u32(0xFFFF)).astype(np.float32) * np.float32(1.0 / 65535.0)
+                out += wxy * (w[:, 2] if dz else 1.0 - w[:, 2]) * val
+    return out
+
+
+def _fbm_on_sphere(width: int, seed: int, rows: int = 128) -> np.ndarray:
+    """(width / 2, width) fBm (scale 6, 8 octaves, gain 0.62) of the unit-sphere direction of each texel centre."""
+    h = width // 2
+    lat = ((0.5 - (np.arange(h) + 0.5) / h) * math.pi).astype(np.float32)
+    lon = (((np.arange(width) + 0.5) / width - 0.5) * 2 * math.pi).astype(np.float32)
+    cl, sl = np.cos(lon), np.sin(lon)
+    out = np.empty((h, width), np.float32)
+    for r0 in range(0, h, rows):
+        la = lat[r0 : r0 + rows, None]
+        d = np.stack(
+            [np.cos(la) * cl, np.cos(la) * sl, np.broadcast_to(np.sin(la), (len(la), width))], axis=-1
+        ).reshape(-1, 3)
+        total = np.zeros(len(d), np.float32)
+        amp, norm, freq = 1.0, 0.0, 6.0
+        for octave in range(8):
+            total += np.float32(amp) * _value_noise_3d(d * np.float32(freq) + np.float32(17.0 * octave), seed + octave)
+            norm += amp
+            amp *= 0.62
+            freq *= 2.0
+        out[r0 : r0 + rows] = (total / norm).reshape(len(la), width)
+    return out
+
+
+def cloud_coverage_map(width: int = 4096, seed: int = 7) -> np.ndarray:
+    """Cloud coverage (0 clear .. 255 cloud) on an equirectangular grid, like the Blender backend's procedural clouds.
+
+    Blender: ``ColorRamp(0.52 -> 0.68)`` of a 3-D fBm noise (scale 6, 8 octaves, roughness 0.62) of the unit-sphere
+    coordinates. Here: the same ramp of an fBm of smooth value noise (scale 6, 8 octaves, gain 0.62) evaluated at
+    each texel's direction (no seam, no pole pinching), contrast-matched to Perlin noise; the pattern differs from
+    Blender's, the coverage statistics are similar. At the default 4096 x 2048 a texel is ~10 km at the equator.
+    Generated once (~15 s) and cached as a PNG in ``$CPDGEN_CACHE`` (default ``~/.cache/cpdgen``).
+
+    Returns:
+        (width / 2, width, 1) uint8, lon -180..180 left to right, north at the top.
+    """
+    import cv2
+
+    cache = Path(os.environ.get("CPDGEN_CACHE", Path.home() / ".cache" / "cpdgen"))
+    path = cache / f"mitsuba_clouds_v{CLOUDS_VERSION}_{width}_{seed}.png"
+    img = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE) if path.is_file() else None
+    if img is not None and img.shape == (width // 2, width):
+        return img[..., None]
+    t0 = time.perf_counter()
+    n = _fbm_on_sphere(width, seed)
+    n = 0.5 + (n - n.mean()) * (CLOUD_NOISE_STD / max(1e-6, float(n.std())))  # centre 0.5, Perlin-like spread
+    cov = np.clip((n - 0.52) / (0.68 - 0.52), 0.0, 1.0)
+    img = np.rint(cov * 255.0).astype(np.uint8)
+    log.info("cloud coverage map %d x %d generated in %.1f s", width, width // 2, time.perf_counter() - t0)
+    try:
+        cache.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.stem}.{os.getpid()}.png")
+        cv2.imwrite(str(tmp), img)
+        os.replace(tmp, path)
+    except OSError as exc:
+        log.warning("cannot cache the cloud map in %s: %s", cache, exc)
+    return img[..., None]
+
+
+def cloud_bsdf(coverage: Any) -> dict[str, Any]:
+    """Cloud shell: opacity = coverage (a ``mi.Bitmap``), a white diffuse scatterer (Blender: 0.85 diffuse mixed
+    with 0.6 translucent) where cloudy; two-sided."""
+    return {
+        "type": "mask",
+        "opacity": {
+            "type": "bitmap",
+            "bitmap": coverage,
+            "raw": True,
+            "filter_type": "bilinear",
+            "to_uv": _translate_uv(0.5),
+        },
+        "bsdf": {"type": "twosided", "bsdf": {"type": "diffuse", "reflectance": _rgb((0.8, 0.8, 0.8))}},
+    }

@@ -1,0 +1,224 @@
+"""Cross-check: Blender and Mitsuba agree on tiny frames of the same specs; broken conventions are caught.
+
+The renderer-free tests build a dataset with the analytic test backend and run the cross-check logic on it. The
+render tests build a 3-frame Blender dataset (160x100, 4 samples, draft: Earth without clouds) and cross-check it
+with Mitsuba; without bpy or mitsuba they are skipped visibly, unless ``CPDGEN_REQUIRE_BACKENDS=1`` (CI), where a
+missing backend fails.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib.util
+import json
+import os
+
+import numpy as np
+import pytest
+from analytic_backend import AnalyticBackend
+
+from cpdgen.config import load_config
+from cpdgen.crosscheck import DEFAULT_THRESHOLDS, compare_renders, crosscheck, difference_image, keypoint_fraction
+from cpdgen.frame import EARTH_PART, RenderResult
+from cpdgen.pipeline import ShardRenderer
+
+OVR = [
+    "dataset.frames=3",
+    "camera.width=160",
+    "camera.height=100",
+    "camera.pixel_pitch_um=70.32",
+    "render.samples=4",
+    "render.quality=draft",
+]
+REQUIRE = os.environ.get("CPDGEN_REQUIRE_BACKENDS") == "1"
+
+
+def require(module: str, what: str) -> None:
+    """Skip visibly when ``module`` is missing -- or fail when CPDGEN_REQUIRE_BACKENDS=1."""
+    if importlib.util.find_spec(module) is not None:
+        return
+    msg = f"{what} is not installed (python module {module!r})"
+    if REQUIRE:
+        pytest.fail(f"{msg}, and CPDGEN_REQUIRE_BACKENDS=1 requires every backend")
+    pytest.skip(msg)
+
+
+def result(part: np.ndarray, color: float = 10.0, names=("a", "b")) -> RenderResult:
+    part = np.asarray(part, dtype=np.uint8)
+    col = np.zeros((*part.shape, 3), np.float32)
+    col[part > 0] = color
+    depth = np.where(part > 0, 5.0, np.inf).astype(np.float32)
+    return RenderResult(col, part, depth, tuple(names), "test")
+
+
+class Shifted:
+    """Wraps a backend and shifts the principal point of every frame it renders (a broken camera convention)."""
+
+    name = "shifted"
+
+    def __init__(self, inner, du: float = 1.0, dv: float = 0.0):
+        self.inner, self.du, self.dv = inner, du, dv
+
+    def render(self, spec):
+        K = np.array(spec.K, dtype=np.float64, copy=True)
+        K[0, 2] += self.du
+        K[1, 2] += self.dv
+        return self.inner.render(dataclasses.replace(spec, K=K))
+
+
+class FlippedY:
+    """Wraps a backend and returns its images upside down (a renderer whose image y axis points up)."""
+
+    name = "flipped"
+
+    def __init__(self, inner):
+        self.inner = inner
+
+    def render(self, spec):
+        r = self.inner.render(spec)
+        return dataclasses.replace(
+            r,
+            color=np.ascontiguousarray(r.color[::-1]),
+            part_index=np.ascontiguousarray(r.part_index[::-1]),
+            depth=np.ascontiguousarray(r.depth[::-1]),
+        )
+
+
+# ------------------------------------------------------------------------------------------- no renderer needed
+def test_compare_renders_metrics():
+    a = np.zeros((40, 60), np.uint8)
+    a[10:20, 10:30] = 1
+    a[10:20, 30:40] = 2
+    a[30:, :] = EARTH_PART
+    b = np.roll(a, 1, axis=1)  # one pixel to the right
+    m = compare_renders(result(a), result(b, color=20.0), np.array([[10.0, 10.0], [39.0, 19.0]]), np.array([1, 1]))
+    assert m["target_iou"] == pytest.approx(290 / 310)
+    assert m["centroid_px"] == pytest.approx(1.0)
+    assert m["parts"]["a"]["iou"] == pytest.approx(190 / 210) and m["parts"]["b"]["centroid_px"] == pytest.approx(1)
+    assert m["keypoints_inside"] == {"blender": 1.0, "mitsuba": 1.0}
+    assert m["radiance_ratio_target"] == pytest.approx(2.0)
+    assert not m["passed"] and any("centroid" in f for f in m["failures"])
+    same = compare_renders(result(a), result(a))
+    assert same["passed"] and same["target_iou"] == 1.0 and same["earth_iou"] == 1.0
+    # thresholds are parameters
+    loose = compare_renders(
+        result(a), result(b), thresholds={"mask_iou_min": 0.9, "part_iou_min": 0.9, "centroid_px_max": 1.5}
+    )
+    assert loose["passed"], loose["failures"]
+    strict = compare_renders(result(a), result(a, color=30.0), thresholds={"radiance_ratio_target": [0.5, 2.0]})
+    assert not strict["passed"] and "radiance_ratio_target" in strict["failures"][0]
+    # the difference image marks what only one render has
+    d = difference_image(a, b)
+    assert tuple(d[15, 10]) == (0, 0, 255) and tuple(d[15, 40]) == (0, 220, 0) and tuple(d[15, 30]) == (0, 220, 255)
+
+
+def test_keypoint_fraction_dilates():
+    m = np.zeros((20, 20), bool)
+    m[5:10, 5:10] = True
+    kp = np.array([[7.0, 7.0], [11.0, 7.0], [15.0, 15.0], [100.0, 100.0]])
+    assert keypoint_fraction(m, kp, np.array([1, 1, 1, 0]), 0) == pytest.approx(1 / 3)
+    assert keypoint_fraction(m, kp, np.array([1, 1, 1, 0]), 2) == pytest.approx(2 / 3)
+    assert keypoint_fraction(m, kp, np.zeros(4, bool), 2) is None
+
+
+@pytest.fixture(scope="module")
+def analytic_dataset(root, tmp_path_factory):
+    cfg = load_config(root / "configs/demo.yaml", OVR)
+    out = tmp_path_factory.mktemp("analytic_ds")
+
+    def factory(name, cfg, asset, scene):
+        return AnalyticBackend(asset)
+
+    rep = ShardRenderer(cfg, out, range(3), progress=False, backend_factory=factory).run()
+    assert rep.rendered == [0, 1, 2]
+    from cpdgen.assets import load_asset
+
+    return out, AnalyticBackend(load_asset(cfg.target.asset))
+
+
+def test_crosscheck_logic_without_renderers(analytic_dataset, tmp_path):
+    root, be = analytic_dataset
+    rep = crosscheck(root, range(0, 5), out_dir=tmp_path / "ok", backend=be)  # frames >= 3 are ignored
+    assert rep["passed"] and rep["summary"]["frames_compared"] == 3
+    assert rep["summary"]["target_iou_min"] == 1.0 and rep["summary"]["centroid_px_max"] == 0.0
+    on_disk = json.loads((tmp_path / "ok/crosscheck.json").read_text())
+    assert on_disk["passed"] and set(on_disk["frames"]) == {"0", "1", "2"}
+    assert all((tmp_path / "ok" / e["image"]).is_file() for e in on_disk["frames"].values())
+    assert on_disk["thresholds"]["mask_iou_min"] == DEFAULT_THRESHOLDS["mask_iou_min"]
+    bad = crosscheck(root, range(3), out_dir=tmp_path / "bad", backend=Shifted(be, du=1.0), write_images=False)
+    assert not bad["passed"] and bad["failed_frames"] == [0, 1, 2]
+    assert not list((tmp_path / "bad").glob("*.png"))
+    with pytest.raises(ValueError, match="unknown crosscheck thresholds"):
+        crosscheck(root, range(1), out_dir=tmp_path / "x", backend=be, thresholds={"iou": 0.5})
+
+
+def test_crosscheck_reports_missing_exr(analytic_dataset, tmp_path):
+    root, be = analytic_dataset
+    exr = root / "render/exr/img000002.exr"
+    moved = tmp_path / "moved.exr"
+    exr.rename(moved)
+    try:
+        rep = crosscheck(root, range(3), out_dir=tmp_path / "out", backend=be)
+    finally:
+        moved.rename(exr)
+    assert not rep["passed"] and rep["failed_frames"] == [1]
+    assert "keep_exr" in rep["frames"]["1"]["error"]
+
+
+# ------------------------------------------------------------------------------------------- Blender vs Mitsuba
+@pytest.fixture(scope="module")
+def blender_dataset(root, tmp_path_factory):
+    require("bpy", "Blender (bpy)")
+    require("mitsuba", "Mitsuba (mitsuba)")
+    cfg = load_config(root / "configs/demo.yaml", OVR)
+    out = tmp_path_factory.mktemp("blender_ds")
+    rep = ShardRenderer(cfg, out, range(3), backend="blender", progress=False).run()
+    assert rep.rendered == [0, 1, 2] and not rep.failed
+    return out, cfg
+
+
+@pytest.fixture(scope="module")
+def mitsuba_backend(blender_dataset):
+    from cpdgen.backends import create_backend
+    from cpdgen.dataset import DatasetPlan
+    from cpdgen.scenes import load_scene
+
+    _, cfg = blender_dataset
+    be = create_backend(
+        "mitsuba", render=cfg.render, asset=DatasetPlan.from_config(cfg).asset, scene=load_scene(cfg.scene.name)
+    )
+    yield be
+    be.close()
+
+
+@pytest.mark.render
+def test_blender_and_mitsuba_agree(blender_dataset, mitsuba_backend, tmp_path):
+    root, _ = blender_dataset
+    rep = crosscheck(root, range(3), out_dir=tmp_path, backend=mitsuba_backend)
+    assert rep["passed"], {k: e.get("failures") for k, e in rep["frames"].items()}
+    s = rep["summary"]
+    assert s["frames_compared"] == 3 and s["target_iou_min"] >= 0.98 and s["centroid_px_max"] < 0.3
+    for e in rep["frames"].values():
+        assert e["reference_backend"] == "blender"
+        assert e["keypoints_inside"]["blender"] >= 0.95 and e["keypoints_inside"]["mitsuba"] >= 0.95
+        assert e["part_confusion"] < 0.02
+        if e["earth_pixels"]["blender"] > 200:
+            assert e["earth_iou"] >= 0.98
+            assert 0.7 < e["radiance_ratio_earth"] < 1.4  # same texture, sun and BSDF family
+        assert 0.25 < e["radiance_ratio_target"] < 4.0  # materials are approximations (docs/mitsuba_backend.md)
+        assert (tmp_path / e["image"]).is_file()
+    assert any(e["earth_pixels"]["blender"] > 200 for e in rep["frames"].values()), "no frame shows the Earth"
+
+
+@pytest.mark.render
+@pytest.mark.parametrize("broken", ["principal_point", "flipped_y"])
+def test_broken_convention_fails(blender_dataset, mitsuba_backend, tmp_path, broken):
+    root, _ = blender_dataset
+    be = Shifted(mitsuba_backend, du=1.0) if broken == "principal_point" else FlippedY(mitsuba_backend)
+    rep = crosscheck(root, range(3), out_dir=tmp_path, backend=be, write_images=False)
+    assert not rep["passed"] and rep["failed_frames"] == [0, 1, 2]
+    if broken == "principal_point":
+        assert 0.8 < rep["summary"]["centroid_px_max"] < 1.2
+        assert all(any("centroid" in f for f in e["failures"]) for e in rep["frames"].values())
+    else:
+        assert rep["summary"]["target_iou_min"] < 0.5
