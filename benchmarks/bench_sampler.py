@@ -22,10 +22,10 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
 import numpy as np  # noqa: E402
+from machine import machine_markdown  # noqa: E402
 
 from cpdgen.config import load_config  # noqa: E402
 from cpdgen.dataset import DatasetPlan  # noqa: E402
-from machine import machine_markdown  # noqa: E402
 
 
 def main() -> None:
@@ -39,38 +39,47 @@ def main() -> None:
     except (AttributeError, OSError):
         pass
     rows = []
-    for name, extra in (("cpd (COSMO, Earth, eclipse reject, keypoint constraint)", []),
-                        ("cpd, bounding-sphere constraint", ["pose.offset.constraint=bounding_sphere"]),
-                        ("speed-like (Tango)", None)):
+    for name, extra in (
+        ("cpd (COSMO, Earth, eclipse reject, keypoint constraint)", []),
+        ("cpd, bounding-sphere constraint", ["pose.offset.constraint=bounding_sphere"]),
+        ("speed-like (Tango)", None),
+    ):
         cfg_file = ROOT / ("configs/speed.yaml" if extra is None else "configs/cpd.yaml")
-        cfg = load_config(cfg_file, [f"dataset.frames={args.frames}", "dataset.splits={train: 1.0}",
-                                      "output.layout=speedplus", *(extra or [])])
+        cfg = load_config(
+            cfg_file,
+            [f"dataset.frames={args.frames}", "dataset.splits={train: 1.0}", "output.layout=speedplus", *(extra or [])],
+        )
         plan = DatasetPlan.from_config(cfg)
         idx = np.arange(args.frames)
         plan.sampler.sample(idx[:1000])  # warm-up
-        best = min(_time(lambda: plan.sampler.sample(idx)) for _ in range(args.repeats))
+        best = min(_time(plan.sampler.sample, idx) for _ in range(args.repeats))
         b = plan.sampler.sample(idx)
         rows.append((name, args.frames / best, float(b.offset_attempts.mean()), float(b.sun_attempts.mean())))
     cfg = load_config(ROOT / "configs/cpd.yaml", ["dataset.frames=20000", "dataset.splits={train: 1.0}"])
     plan = DatasetPlan.from_config(cfg)
-    rec_rate = 20000 / min(_time(lambda: plan.records(range(20000))) for _ in range(2))
-    lines = ["| configuration | accepted poses / s (1 core) | mean offset draws | mean sun draws |", "|---|---|---|---|"]
+    rec_rate = 20000 / min(_time(plan.records, range(20000)) for _ in range(2))
+    lines = [
+        "| configuration | accepted poses / s (1 core) | mean offset draws | mean sun draws |",
+        "|---|---|---|---|",
+    ]
     lines += [f"| {n} | {r:,.0f} | {a:.2f} | {s:.2f} |" for n, r, a, s in rows]
-    lines += ["", f"Full label records (`DatasetPlan.records`, Python dicts for metadata.jsonl): {rec_rate:,.0f} frames/s."]
+    lines += ["", f"Full label records (`DatasetPlan.records`, dicts for metadata.jsonl): {rec_rate:,.0f} frames/s."]
     table = "\n".join(lines)
     print(table)
     if args.write_docs:
         doc = ROOT / "docs/sampler.md"
         text = doc.read_text()
         head = text.split("## Measured")[0].rstrip()
-        doc.write_text(f"{head}\n\n## Measured\n\n`python benchmarks/bench_sampler.py --frames {args.frames} "
-                       f"--write-docs` (goal: >= 100,000 accepted poses/s on one core)\n\n{table}\n\nMachine:\n\n"
-                       f"{machine_markdown()}\n")
+        doc.write_text(
+            f"{head}\n\n## Measured\n\n`python benchmarks/bench_sampler.py --frames {args.frames} "
+            f"--write-docs` (goal: >= 100,000 accepted poses/s on one core)\n\n{table}\n\nMachine:\n\n"
+            f"{machine_markdown()}\n"
+        )
 
 
-def _time(fn) -> float:
+def _time(fn, *args) -> float:
     t0 = time.perf_counter()
-    fn()
+    fn(*args)
     return time.perf_counter() - t0
 
 

@@ -1,11 +1,12 @@
 """Render a dataset shard: frames -> backend -> EXR, post-processed image, masks, per-frame record; resumable.
 
 A frame is *done* when its record (``render/records/<name>.json``) exists and the files it lists exist with the
-sizes it lists (their SHA-256 is recorded too, for ``merge --checksums``). Every file is written through a temporary name and an atomic rename, and the record is
-written last, so a killed process never leaves a half-written frame: re-running the same command skips the done
-frames and completes the rest. Each shard keeps a manifest (``render/manifests/shard-<a>-<b>.json``: resolved
-config, hashes, versions, seeds, frame range, per-frame status and checksums). :func:`merge` builds the final
-label files from the records of every frame that has its image.
+sizes it lists (their SHA-256 is recorded too, for ``merge --checksums``). Every file is written through a
+temporary name and an atomic rename, and the record is written last, so a killed process never leaves a
+half-written frame: re-running the same command skips the done frames and completes the rest. Each shard keeps
+a manifest (``render/manifests/shard-<a>-<b>.json``: resolved config, hashes, versions, seeds, frame range,
+per-frame status and checksums). :func:`merge` builds the final label files from the records of every frame that
+has its image.
 """
 
 from __future__ import annotations
