@@ -174,7 +174,7 @@ def _env_tex(nt: Any, img: Any, vec: Any) -> Any:
     env = nt.nodes.new("ShaderNodeTexEnvironment")
     env.image = img
     env.projection = "EQUIRECTANGULAR"
-    env.interpolation = "Linear"
+    env.interpolation = "Cubic"  # the 5400 x 2700 map is magnified ~10x at 620 km: cubic hides the texels
     nt.links.new(vec.outputs["Vector"], env.inputs["Vector"])
     return env
 
