@@ -340,6 +340,7 @@ class ShardRenderer:
             "render_seconds": float(result.render_seconds),
             "backend_info": {k: v for k, v in result.info.items() if k in ("device", "bpy_version", "variant")},
         }
+        entry["frame_wall_seconds"] = time.perf_counter() - t0  # render + EXR + post-processing + labels + writes
         return entry, float(result.render_seconds)
 
 

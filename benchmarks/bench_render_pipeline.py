@@ -1,0 +1,111 @@
+"""`cpdgen render` per-frame wall time against Cycles' own render time, and memory over many frames.
+
+    python benchmarks/bench_render_pipeline.py [--quick] [--write-docs]
+
+(a) overhead: the pipeline's wall time per frame (render call + EXR + post-processing + labels from pixels +
+    atomic writes) minus the renderer's own time, at 320x200 4 spp with the Earth textured (goal <= 0.08 s), and
+    the ratio wall / renderer at a large size (goal <= 1.02 at 1920x1200 16 spp; --quick uses 960x600);
+(c) resident memory of the render process over 200+ tiny frames (must not grow).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import statistics
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from machine import machine_markdown  # noqa: E402
+
+from cpdgen.config import load_config  # noqa: E402
+from cpdgen.pipeline import ShardRenderer  # noqa: E402
+
+
+def run(overrides: list[str], frames: int) -> tuple[list[dict], list[float]]:
+    out = Path(tempfile.mkdtemp(prefix="cpdgen-bench-"))
+    try:
+        cfg = load_config(
+            ROOT / "configs/demo.yaml", [f"dataset.frames={frames}", "dataset.splits={train: 1.0}", *overrides]
+        )
+        rep = ShardRenderer(cfg, out, range(frames), progress=False).run()
+        man = json.loads(next((out / "render/manifests").glob("*.json")).read_text())
+        entries = [man["frames"][str(k)] for k in range(frames)]
+        return entries, rep.rss_mib
+    finally:
+        shutil.rmtree(out, ignore_errors=True)
+
+
+def earth_frames(n: int) -> list[str]:
+    # a nadir cone straight behind the target: the Earth fills the view in every frame
+    return [
+        "earth.nadir={mode: cone, axis: [0, 0, 1], half_angle_deg: 5}",
+        "illumination.sun_target_earth_deg=[20, 180]",
+    ]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--write-docs", action="store_true")
+    args = ap.parse_args()
+    small = [
+        "camera.width=320",
+        "camera.height=200",
+        "camera.pixel_pitch_um=35.16",
+        "render.samples=4",
+        *earth_frames(0),
+    ]
+    e_small, _ = run(small, 12)
+    e_small = e_small[2:]  # the first frames include one-off kernel/texture loads
+    ovh = [e["frame_wall_seconds"] - e["render_seconds"] for e in e_small]
+    if args.quick:
+        big, n_big, label = ["camera.width=960", "camera.height=600", "camera.pixel_pitch_um=11.72"], 3, "960x600"
+    else:
+        big, n_big, label = ["camera.preset=speed"], 2, "1920x1200"
+    e_big, _ = run([*big, "render.samples=16", *earth_frames(0)], n_big)
+    ratios = [e["frame_wall_seconds"] / e["render_seconds"] for e in e_big]
+    tiny = [
+        "camera.width=64",
+        "camera.height=40",
+        "camera.pixel_pitch_um=175.8",
+        "render.samples=1",
+        "render.quality=draft",
+        "output.keep_exr=false",
+    ]
+    _, rss = run(tiny, 60 if args.quick else 220)
+    n = len(rss)
+    grow = (statistics.mean(rss[-20:]) - statistics.mean(rss[10:30])) if n >= 40 else float("nan")
+    table = "\n".join(
+        [
+            "| measurement | value | goal |",
+            "|---|---|---|",
+            f"| fixed overhead per frame, 320x200 4 spp, Earth textured (median of {len(ovh)}) | "
+            f"{statistics.median(ovh):.3f} s | <= 0.08 s |",
+            f"| wall / renderer time per frame, {label} 16 spp, Earth in view (mean of {len(ratios)}) | "
+            f"{statistics.mean(ratios):.4f} | <= 1.02 |",
+            f"| renderer time per frame, {label} 16 spp | {statistics.mean(e['render_seconds'] for e in e_big):.1f} s | |",
+            f"| resident memory over {n} frames (64x40): frames 10-30 -> last 20 | "
+            f"{statistics.mean(rss[10:30]):.0f} -> {statistics.mean(rss[-20:]):.0f} MiB ({grow:+.1f}) | no growth |",
+        ]
+    )
+    print(table)
+    if args.write_docs:
+        doc = ROOT / "docs/rendering.md"
+        text = doc.read_text()
+        head = text.split("## Measured")[0].rstrip()
+        doc.write_text(
+            f"{head}\n\n## Measured\n\n`python benchmarks/bench_render_pipeline.py"
+            f"{' --quick' if args.quick else ''} --write-docs` (CPU, Cycles, standard quality)\n\n"
+            f"{table}\n\nMachine:\n\n{machine_markdown()}\n"
+        )
+
+
+if __name__ == "__main__":
+    main()
