@@ -42,7 +42,7 @@ def run(overrides: list[str], frames: int) -> tuple[list[dict], list[float]]:
         shutil.rmtree(out, ignore_errors=True)
 
 
-def earth_frames(n: int) -> list[str]:
+def earth_frames() -> list[str]:
     # a nadir cone straight behind the target: the Earth fills the view in every frame
     return [
         "earth.nadir={mode: cone, axis: [0, 0, 1], half_angle_deg: 5}",
@@ -60,7 +60,7 @@ def main() -> None:
         "camera.height=200",
         "camera.pixel_pitch_um=35.16",
         "render.samples=4",
-        *earth_frames(0),
+        *earth_frames(),
     ]
     e_small, _ = run(small, 12)
     e_small = e_small[2:]  # the first frames include one-off kernel/texture loads
@@ -69,8 +69,9 @@ def main() -> None:
         big, n_big, label = ["camera.width=960", "camera.height=600", "camera.pixel_pitch_um=11.72"], 3, "960x600"
     else:
         big, n_big, label = ["camera.preset=speed"], 2, "1920x1200"
-    e_big, _ = run([*big, "render.samples=16", *earth_frames(0)], n_big)
+    e_big, _ = run([*big, "render.samples=16", *earth_frames()], n_big)
     ratios = [e["frame_wall_seconds"] / e["render_seconds"] for e in e_big]
+    big_render_s = statistics.mean(e["render_seconds"] for e in e_big)
     tiny = [
         "camera.width=64",
         "camera.height=40",
@@ -90,7 +91,7 @@ def main() -> None:
             f"{statistics.median(ovh):.3f} s | <= 0.08 s |",
             f"| wall / renderer time per frame, {label} 16 spp, Earth in view (mean of {len(ratios)}) | "
             f"{statistics.mean(ratios):.4f} | <= 1.02 |",
-            f"| renderer time per frame, {label} 16 spp | {statistics.mean(e['render_seconds'] for e in e_big):.1f} s | |",
+            f"| renderer time per frame, {label} 16 spp | {big_render_s:.1f} s | |",
             f"| resident memory over {n} frames (64x40): frames 10-30 -> last 20 | "
             f"{statistics.mean(rss[10:30]):.0f} -> {statistics.mean(rss[-20:]):.0f} MiB ({grow:+.1f}) | no growth |",
         ]
