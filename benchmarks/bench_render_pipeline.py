@@ -37,6 +37,9 @@ def run(overrides: list[str], frames: int) -> tuple[list[dict], list[float]]:
         rep = ShardRenderer(cfg, out, range(frames), progress=False).run()
         man = json.loads(next((out / "render/manifests").glob("*.json")).read_text())
         entries = [man["frames"][str(k)] for k in range(frames)]
+        for k, e in enumerate(entries):  # Cycles' own render time (from the EXR header) from the frame record
+            rec = json.loads((out / f"render/records/img{k + 1:06d}.json").read_text())
+            e["cycles_render_time_s"] = rec["render"].get("cycles_render_time_s", float("nan"))
         return entries, rep.rss_mib
     finally:
         shutil.rmtree(out, ignore_errors=True)
@@ -72,6 +75,7 @@ def main() -> None:
     e_big, _ = run([*big, "render.samples=16", *earth_frames()], n_big)
     ratios = [e["frame_wall_seconds"] / e["render_seconds"] for e in e_big]
     big_render_s = statistics.mean(e["render_seconds"] for e in e_big)
+    ratios_cycles = [e["frame_wall_seconds"] / e["cycles_render_time_s"] for e in e_big]
     tiny = [
         "camera.width=64",
         "camera.height=40",
@@ -89,8 +93,10 @@ def main() -> None:
             "|---|---|---|",
             f"| fixed overhead per frame, 320x200 4 spp, Earth textured (median of {len(ovh)}) | "
             f"{statistics.median(ovh):.3f} s | <= 0.08 s |",
-            f"| wall / renderer time per frame, {label} 16 spp, Earth in view (mean of {len(ratios)}) | "
+            f"| wall / render call time per frame, {label} 16 spp, Earth in view (mean of {len(ratios)}) | "
             f"{statistics.mean(ratios):.4f} | <= 1.02 |",
+            f"| wall / Cycles' own render time (EXR header `RenderTime`, excludes scene sync), {label} | "
+            f"{statistics.mean(ratios_cycles):.4f} | |",
             f"| renderer time per frame, {label} 16 spp | {big_render_s:.1f} s | |",
             f"| resident memory over {n} frames (64x40): frames 10-30 -> last 20 | "
             f"{statistics.mean(rss[10:30]):.0f} -> {statistics.mean(rss[-20:]):.0f} MiB ({grow:+.1f}) | no growth |",
