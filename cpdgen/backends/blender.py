@@ -60,7 +60,7 @@ import cv2
 import numpy as np
 
 from ..conventions import blender_camera_matrix_world
-from ..frame import EARTH_PART, FrameSpec, RenderResult
+from ..frame import BACKGROUND_PART, EARTH_PART, FrameSpec, RenderResult
 from . import BackendUnavailable
 from .distort import distort_image, has_distortion, pinhole_canvas
 
@@ -304,6 +304,9 @@ class BlenderBackend:
         vl.use_pass_combined = True
         vl.use_pass_z = True
         vl.use_pass_object_index = True
+        # Data passes (index, depth) only from fully opaque surfaces: the semi-transparent cloud and atmosphere
+        # shells never label a pixel (exact first hit of the target / the solid Earth, as in the Mitsuba backend).
+        vl.pass_alpha_threshold = 1.0
 
     def _select_device(self, sc: Any) -> str:
         bpy = self._bpy
@@ -475,7 +478,7 @@ class BlenderBackend:
         sphere.shade_smooth()
         color, aux = earth_texture_paths()
 
-        def add(name: str, mat: Any) -> Any:
+        def add(name: str, mat: Any, index: int = EARTH_PART) -> Any:
             # One mesh datablock per shell: Cycles keys geometry by mesh *and* materials, so shells sharing a mesh
             # with object-linked materials would re-sync the 300k-triangle mesh every frame. With persistent
             # data Cycles keeps a dynamic BVH, so moving a shell only updates its transform.
@@ -485,7 +488,7 @@ class BlenderBackend:
             me.materials.append(mat)
             obj = bpy.data.objects.new(f"cpdgen_{name}", me)
             sc.collection.objects.link(obj)
-            obj.pass_index = EARTH_PART
+            obj.pass_index = index
             self._earth_objs.append(obj)
             # Instancing anchor: a second user of the mesh makes Cycles keep it as an instance (its own BVH)
             # instead of baking the transform into 300k vertices, so that moving *any* object (target, sun,
@@ -502,7 +505,7 @@ class BlenderBackend:
                 "visible_shadow",
             ):
                 setattr(anchor, vis, False)
-            anchor.pass_index = EARTH_PART
+            anchor.pass_index = index
             return obj
 
         self._earth = add("earth", earth_material(bpy, color, aux))
@@ -511,7 +514,9 @@ class BlenderBackend:
             self._clouds = add("clouds", cloud_material(bpy))
         atm = self.scene_meta.atmosphere
         if quality == "standard":
-            obj = add("atmosphere", atmosphere_limb_material(bpy, strength=atm.limb_strength))
+            # The atmosphere is not the Earth's surface: background id (and, being semi-transparent, it never
+            # writes the data passes: pass_alpha_threshold is 1).
+            obj = add("atmosphere", atmosphere_limb_material(bpy, strength=atm.limb_strength), BACKGROUND_PART)
             self._atmo_shells.append((obj, atm.thickness_km * 1e3))
         elif quality == "high":
             tops, dens = atmosphere_layers(
@@ -520,7 +525,8 @@ class BlenderBackend:
             for k, (top, d) in enumerate(zip(tops, dens)):
                 if d <= 0:
                     continue
-                obj = add(f"atmosphere_{k}", atmosphere_volume_material(bpy, f"cpdgen_atmosphere_{k}", float(d)))
+                mat = atmosphere_volume_material(bpy, f"cpdgen_atmosphere_{k}", float(d))
+                obj = add(f"atmosphere_{k}", mat, BACKGROUND_PART)
                 self._atmo_shells.append((obj, float(top)))
 
     # ------------------------------------------------------------------------------------------ helpers
@@ -721,6 +727,8 @@ class BlenderBackend:
         part = np.clip(np.rint(index), 0, 255).astype(np.uint8)
         depth = depth.astype(np.float32, copy=True)
         depth[(part == 0) | (depth >= 1e9)] = np.inf
+        if spec.earth is not None:
+            label_earth(part, depth, Kr, spec.earth.centre_cam_m, spec.earth.radius_m)
         if warp:
             color = distort_image(color, K, dist, cv2.INTER_LINEAR, (W, H), Kr, 0.0)
             part = distort_image(part, K, dist, cv2.INTER_NEAREST, (W, H), Kr, 0.0)
@@ -772,6 +780,37 @@ class BlenderBackend:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def label_earth(part: np.ndarray, depth: np.ndarray, K: np.ndarray, centre_cam_m: np.ndarray, radius_m: float) -> None:
+    """Label the non-target pixels Earth or background from the exact ray-sphere test of each pixel centre.
+
+    Cycles writes its data passes at the first hit of the first sample, and the semi-transparent cloud and
+    atmosphere shells stochastically stop that hit (a speckle of background pixels on the disc, a band of Earth
+    pixels beyond the limb). The Earth is a sphere at a known place, so its mask and planar depth are computed
+    exactly instead, in place. Target pixels (ids 1..P, opaque surfaces) are kept as rendered.
+
+    Args:
+        part: (H, W) uint8 part index (modified). depth: (H, W) float32 planar depth, metres (modified).
+        K: (3, 3) pinhole camera matrix of these passes. centre_cam_m: (3,) Earth centre, camera frame.
+        radius_m: Earth radius, metres.
+    """
+    H, W = part.shape
+    c = np.asarray(centre_cam_m, dtype=np.float64)
+    u, v = np.meshgrid(np.arange(W, dtype=np.float64), np.arange(H, dtype=np.float64))
+    x = (u - K[0, 2]) / K[0, 0]
+    y = (v - K[1, 2]) / K[1, 1]
+    inv = 1.0 / np.sqrt(x * x + y * y + 1.0)  # ray d = (x, y, 1) * inv
+    dc = (x * c[0] + y * c[1] + c[2]) * inv  # d . c
+    disc = dc * dc - (c @ c - radius_m * radius_m)
+    hit = (disc >= 0.0) & (dc > 0.0)
+    t = dc - np.sqrt(np.where(hit, disc, 0.0))  # distance along the ray to the near intersection
+    free = (part == BACKGROUND_PART) | (part == EARTH_PART)
+    earth = free & hit & (t > 0)
+    part[free] = BACKGROUND_PART
+    part[earth] = EARTH_PART
+    depth[free] = np.inf
+    depth[earth] = (t * inv)[earth].astype(np.float32)  # planar depth = t * d_z
 
 
 def _libc_flush() -> None:
