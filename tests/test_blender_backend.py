@@ -491,11 +491,11 @@ def test_label_earth_is_the_exact_sphere_and_keeps_the_target():
     c, R = np.array([0.0, 0.0, 1000.0]), 300.0  # disc of angular radius asin(0.3) about the boresight
     rng = np.random.default_rng(0)
     part = np.where(rng.random((100, 160)) < 0.5, EARTH_PART, 0).astype(np.uint8)  # speckled input
-    part[40:60, 70:90] = 2  # a target part in front
+    part[60:70, 100:120] = 2  # a target part in front
     depth = np.full(part.shape, np.inf, dtype=np.float32)
     depth[part == 2] = 40.0
     label_earth(part, depth, K, c, R)
-    assert (part[40:60, 70:90] == 2).all() and (depth[40:60, 70:90] == 40.0).all()
+    assert (part[60:70, 100:120] == 2).all() and (depth[60:70, 100:120] == 40.0).all()
     u, v = np.meshgrid(np.arange(160), np.arange(100))
     x, y = (u - 79.5) / 100.0, (v - 49.5) / 100.0
     ang = np.arctan(np.hypot(x, y))
