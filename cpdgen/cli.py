@@ -143,6 +143,29 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="report folder (default <data>/crosscheck)")
     p.add_argument("--min-iou", type=float, help="minimum mask IoU (default 0.98)")
 
+    p = sub.add_parser(
+        "validate",
+        help="train the reference pose pipeline (DN + RN, EPnP+RANSAC, LM) on a dataset, export int8, report",
+        description="Train the detection and regression networks, export float and full-integer int8 TFLite models, "
+        "check them against the Edge TPU's rules, and evaluate float and int8 with the SPEC metrics "
+        "(paper Tables 4, 5, 7). Needs pip install 'cpdgen[net]'.",
+    )
+    p.add_argument("data", help="rendered dataset folder")
+    p.add_argument("--model", default="lite0", choices=("lite0", "lite1", "lite2", "lite3", "lite4"))
+    p.add_argument("--epochs", type=int, default=30)
+    p.add_argument("--max-minutes", type=float, help="time box for the two trainings together")
+    p.add_argument("--device", default="cpu", choices=("cpu", "cuda"))
+    p.add_argument("--out", help="run folder (default <data>/runs/<model>)")
+    p.add_argument("--input-size", type=int, help="override the RN input size of Table 5")
+    p.add_argument("--batch-size", type=int, default=16)
+    p.add_argument("--no-pretrained", action="store_true", help="backbone from scratch (no ImageNet weights)")
+    p.add_argument("--seed", type=int, default=0)
+
+    p = sub.add_parser("evaluate", help="score a trained pipeline (float and int8) on a split of a dataset")
+    p.add_argument("data", help="dataset folder")
+    p.add_argument("--checkpoint", required=True, help="run folder written by cpdgen validate")
+    p.add_argument("--split", default="test")
+
     p = sub.add_parser("verify", help="geometric checks of every label of a dataset")
     p.add_argument("data", help="dataset folder")
     p.add_argument("--min-iou", type=float, default=0.9, help="minimum mask/label silhouette IoU (default 0.9)")
@@ -413,7 +436,60 @@ def _cmd_crosscheck(args: argparse.Namespace) -> int:
     return EXIT_OK if rep.get("passed") else EXIT_FAIL
 
 
+def _net_table(ev: dict) -> str:
+    rows = [f"{'model':<14} {'E (SPEC2019)':>12} {'SPEC2021':>9} {'e_q deg':>16} {'e_t m':>16} {'n':>5}"]
+    for name, b in ev.get("backends", {}).items():
+        m = b.get("pipeline", b)
+        rows.append(
+            f"{name:<14} {m.get('spec2019', float('nan')):>12.4f} {m.get('spec2021', float('nan')):>9.4f} "
+            f"{m.get('e_q_deg_mean', float('nan')):>7.3f} +- {m.get('e_q_deg_std', float('nan')):<6.3f} "
+            f"{m.get('e_t_m_mean', float('nan')):>7.3f} +- {m.get('e_t_m_std', float('nan')):<6.3f} {m.get('n', 0):>5}"
+        )
+    return "\n".join(rows)
+
+
+def _cmd_validate(args: argparse.Namespace) -> int:
+    try:
+        from .net.validate import run_validate
+    except ImportError as exc:
+        print(f"cpdgen validate: {exc}", file=sys.stderr)
+        return EXIT_FAIL
+    res = run_validate(
+        args.data,
+        args.model,
+        args.epochs,
+        args.max_minutes,
+        args.device,
+        args.out,
+        rn_input_size=args.input_size,
+        batch_size=args.batch_size,
+        pretrained=not args.no_pretrained,
+        seed=args.seed,
+    )
+    ev = res.get("evaluation", {})
+    print(_net_table(ev))
+    tpu = res.get("edgetpu", {})
+    if tpu:
+        print(f"Edge TPU check: {tpu}")
+    print(f"run folder: {res.get('out_dir', args.out or Path(args.data) / 'runs' / args.model)}")
+    return EXIT_OK
+
+
+def _cmd_evaluate(args: argparse.Namespace) -> int:
+    try:
+        from .net.evaluate import run_evaluate
+    except ImportError as exc:
+        print(f"cpdgen evaluate: {exc}", file=sys.stderr)
+        return EXIT_FAIL
+    ev = run_evaluate(args.data, args.checkpoint, args.split)
+    print(f"split {ev.get('split')}: {ev.get('n')} images")
+    print(_net_table(ev))
+    return EXIT_OK
+
+
 COMMANDS = {
+    "validate": _cmd_validate,
+    "evaluate": _cmd_evaluate,
     "crosscheck": _cmd_crosscheck,
     "export": _cmd_export,
     "stats": _cmd_stats,
