@@ -9,13 +9,12 @@ missing backend fails.
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
 import json
-import os
 
 import numpy as np
 import pytest
 from analytic_backend import AnalyticBackend
+from render_specs import require
 
 from cpdgen.config import load_config
 from cpdgen.crosscheck import DEFAULT_THRESHOLDS, compare_renders, crosscheck, difference_image, keypoint_fraction
@@ -30,17 +29,6 @@ OVR = [
     "render.samples=4",
     "render.quality=draft",
 ]
-REQUIRE = os.environ.get("CPDGEN_REQUIRE_BACKENDS") == "1"
-
-
-def require(module: str, what: str) -> None:
-    """Skip visibly when ``module`` is missing -- or fail when CPDGEN_REQUIRE_BACKENDS=1."""
-    if importlib.util.find_spec(module) is not None:
-        return
-    msg = f"{what} is not installed (python module {module!r})"
-    if REQUIRE:
-        pytest.fail(f"{msg}, and CPDGEN_REQUIRE_BACKENDS=1 requires every backend")
-    pytest.skip(msg)
 
 
 def result(part: np.ndarray, color: float = 10.0, names=("a", "b")) -> RenderResult:

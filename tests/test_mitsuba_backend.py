@@ -16,28 +16,15 @@ import sys
 import cv2
 import numpy as np
 import pytest
+from render_specs import F_PX, R_EARTH, H, K_of, W, make_spec, require, write_asset
 from scipy.spatial.transform import Rotation
 
 from cpdgen.backends import BackendUnavailable, create_backend
 from cpdgen.config import RenderConfig
-from cpdgen.frame import EARTH_PART, EarthSpec, FrameSpec, SunSpec
+from cpdgen.frame import EARTH_PART, EarthSpec
 from cpdgen.scenes import load_scene
 
-W, H = 160, 100
-F_PX = 250.0
-R_EARTH = 6371e3
 HAVE_MITSUBA = importlib.util.find_spec("mitsuba") is not None
-REQUIRE = os.environ.get("CPDGEN_REQUIRE_BACKENDS") == "1"
-
-
-def require_mitsuba() -> None:
-    """Skip visibly without mitsuba -- or fail when CPDGEN_REQUIRE_BACKENDS=1."""
-    if HAVE_MITSUBA:
-        return
-    msg = "mitsuba is not installed (pip install 'cpdgen[mitsuba]')"
-    if REQUIRE:
-        pytest.fail(f"{msg}, and CPDGEN_REQUIRE_BACKENDS=1 requires every backend")
-    pytest.skip(msg)
 
 
 def _variants() -> list[str]:
@@ -47,60 +34,6 @@ def _variants() -> list[str]:
 
 
 VARIANTS = _variants()
-
-
-def K_of(fx=F_PX, fy=F_PX, cx=(W - 1) / 2, cy=(H - 1) / 2) -> np.ndarray:
-    return np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
-
-
-def make_spec(
-    R=None,
-    t=(0.0, 0.0, 30.0),
-    sun=(0.3, -0.4, -0.85),
-    K=None,
-    panel_angles=None,
-    earth=None,
-    width=W,
-    height=H,
-    dist=None,
-    index=0,
-) -> FrameSpec:
-    s = np.asarray(sun, dtype=np.float64)
-    return FrameSpec(
-        index=index,
-        filename=f"img{index + 1:06d}.jpg",
-        split="train",
-        dataset_seed=0,
-        R_cam_from_body=np.eye(3) if R is None else np.asarray(R, dtype=np.float64),
-        t_cam_body_m=np.asarray(t, dtype=np.float64),
-        panel_angles_rad={} if panel_angles is None else dict(panel_angles),
-        sun=SunSpec(direction_cam=s / np.linalg.norm(s)),
-        earth=earth,
-        asset="test",
-        scene="test",
-        width=width,
-        height=height,
-        K=K_of() if K is None else np.asarray(K, dtype=np.float64),
-        dist_coeffs=np.zeros(5) if dist is None else np.asarray(dist, dtype=np.float64),
-    )
-
-
-def write_asset(folder, parts, keypoint_part):
-    import yaml
-
-    from cpdgen.assets import load_asset
-
-    folder.mkdir(parents=True, exist_ok=True)
-    data = {
-        "schema_version": 1,
-        "name": folder.name,
-        "mesh": "none.glb",
-        "bounding_radius_m": 3.0,
-        "parts": parts,
-        "keypoints": [{"name": "k0", "part": keypoint_part, "position": [0.0, 0.0, 0.0]}],
-    }
-    (folder / "asset.yaml").write_text(yaml.safe_dump(data))
-    return load_asset(str(folder / "asset.yaml"))
 
 
 def sphere_image_centroid(K, centre, radius, ss=8):
@@ -223,7 +156,7 @@ def variant(request):
 @pytest.fixture(scope="module")
 def calib_backend(variant, tmp_path_factory):
     """A single white emissive sphere (radius 0.5 m, radiance 1), deep space."""
-    require_mitsuba()
+    require("mitsuba", "mitsuba (pip install 'cpdgen[mitsuba]')")
     import trimesh
 
     asset = write_asset(tmp_path_factory.mktemp("assets") / "calib", [{"name": "ball", "material": "emission"}], "ball")
@@ -297,7 +230,7 @@ class TestCameraConventions:
 
 @pytest.fixture(scope="module")
 def cosmo_backend(variant):
-    require_mitsuba()
+    require("mitsuba", "mitsuba (pip install 'cpdgen[mitsuba]')")
     from cpdgen.assets import load_asset
 
     be = create_backend(

@@ -63,6 +63,12 @@ from ..conventions import blender_camera_matrix_world
 from ..frame import BACKGROUND_PART, EARTH_PART, FrameSpec, RenderResult
 from . import BackendUnavailable
 from .distort import distort_image, has_distortion, pinhole_canvas
+from .geometry import box_uv as _box_uv
+from .geometry import frame_from_z as _frame_from_z
+from .geometry import mat4 as _mat4
+from .geometry import rot as _rot
+from .geometry import sun_tracking_angle
+from .geometry import wrap_angle as _wrap
 
 if TYPE_CHECKING:
     import trimesh
@@ -101,62 +107,6 @@ def _import_bpy() -> Any:
         return importlib.import_module("bpy")
     except Exception as exc:  # pragma: no cover - broken installs
         raise BackendUnavailable(f"the 'blender' backend could not import bpy ({exc}): {INSTALL_HINT}") from exc
-
-
-def _rot(axis: np.ndarray, angle: float) -> np.ndarray:
-    """Rotation matrix (3, 3), right-handed about unit ``axis`` by ``angle`` radians (Rodrigues)."""
-    a = np.asarray(axis, dtype=np.float64)
-    K = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
-    return np.eye(3) + math.sin(angle) * K + (1 - math.cos(angle)) * (K @ K)
-
-
-def _wrap(angle: float) -> float:
-    return (angle + math.pi) % (2 * math.pi) - math.pi
-
-
-def sun_tracking_angle(axis: np.ndarray, normal: np.ndarray, sun_body: np.ndarray) -> float:
-    """Hinge angle that turns a panel's normal as close to the sun as its hinge allows.
-
-    Args:
-        axis: (3,) unit hinge axis, body frame.
-        normal: (3,) unit panel normal at angle 0 (perpendicular to ``axis``), body frame.
-        sun_body: (3,) direction to the sun, body frame.
-
-    Returns:
-        ``theta = atan2(((n0 x s_p) . a), n0 . s_p)`` with ``s_p = s - (s . a) a``, radians in (-pi, pi].
-    """
-    a = np.asarray(axis, dtype=np.float64)
-    n0 = np.asarray(normal, dtype=np.float64)
-    s = np.asarray(sun_body, dtype=np.float64)
-    sp = s - (s @ a) * a
-    return float(math.atan2(float(np.cross(n0, sp) @ a), float(n0 @ sp)))
-
-
-def _frame_from_z(z: np.ndarray) -> np.ndarray:
-    """(3, 3) rotation whose third column is unit ``z``."""
-    z = np.asarray(z, dtype=np.float64)
-    z = z / np.linalg.norm(z)
-    helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    x = np.cross(helper, z)
-    x /= np.linalg.norm(x)
-    return np.stack([x, np.cross(z, x), z], axis=-1)
-
-
-def _mat4(R: np.ndarray, t: np.ndarray) -> np.ndarray:
-    M = np.eye(4)
-    M[:3, :3] = R
-    M[:3, 3] = t
-    return M
-
-
-def _box_uv(vertices: np.ndarray, faces: np.ndarray, tile_m: float = 1.0) -> np.ndarray:
-    """(F*3, 2) per-loop UVs by box projection (each face projected along its dominant normal axis)."""
-    tri = vertices[faces]  # (F, 3, 3)
-    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    dom = np.argmax(np.abs(n), axis=1)
-    keep = np.array([[1, 2], [0, 2], [0, 1]])[dom]  # (F, 2)
-    uv = np.take_along_axis(tri, keep[:, None, :].repeat(3, axis=1), axis=2)  # (F, 3, 2)
-    return (uv / tile_m).reshape(-1, 2)
 
 
 @dataclass

@@ -73,6 +73,9 @@ import numpy as np
 from ..frame import EARTH_PART, FrameSpec, RenderResult
 from . import BackendUnavailable
 from .distort import distort_image, has_distortion, pinhole_canvas
+from .geometry import box_uv as _box_uv
+from .geometry import frame_from_z as _frame_from_z
+from .geometry import mat4 as _mat4
 
 if TYPE_CHECKING:
     import trimesh
@@ -224,16 +227,6 @@ def camera_parameters(K: np.ndarray, width: int, height: int) -> dict[str, float
     }
 
 
-def _box_uv(vertices: np.ndarray, faces: np.ndarray, tile_m: float = 1.0) -> np.ndarray:
-    """(F*3, 2) per-corner UVs by box projection (the Blender backend's fallback for meshes without UVs)."""
-    tri = vertices[faces]
-    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    dom = np.argmax(np.abs(n), axis=1)
-    keep = np.array([[1, 2], [0, 2], [0, 1]])[dom]
-    uv = np.take_along_axis(tri, keep[:, None, :].repeat(3, axis=1), axis=2)
-    return (uv / tile_m).reshape(-1, 2)
-
-
 def corner_mesh(
     mesh: trimesh.Trimesh, smooth_angle_deg: float = SMOOTH_ANGLE_DEG
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -279,23 +272,6 @@ def corner_mesh(
         uv = _box_uv(v, f)
     uv = np.stack([uv[:, 0], 1.0 - uv[:, 1]], axis=1)
     return v[corner_v], n, uv, np.arange(3 * F, dtype=np.int64).reshape(F, 3)
-
-
-def _frame_from_z(z: np.ndarray) -> np.ndarray:
-    """(3, 3) rotation whose third column is unit ``z``."""
-    z = np.asarray(z, dtype=np.float64)
-    z = z / np.linalg.norm(z)
-    helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    x = np.cross(helper, z)
-    x /= np.linalg.norm(x)
-    return np.stack([x, np.cross(z, x), z], axis=-1)
-
-
-def _mat4(R: np.ndarray, t: np.ndarray) -> np.ndarray:
-    M = np.eye(4)
-    M[:3, :3] = R
-    M[:3, 3] = t
-    return M
 
 
 def _rot_z(angle: float) -> np.ndarray:

@@ -1,0 +1,62 @@
+"""Backend-neutral geometry helpers (pure numpy) shared by the render backends."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..sampling import sun_tracking_angles
+
+__all__ = ["box_uv", "frame_from_z", "mat4", "rot", "sun_tracking_angle", "wrap_angle"]
+
+
+def rot(axis: np.ndarray, angle: float) -> np.ndarray:
+    """Rotation matrix (3, 3), right-handed about unit ``axis`` by ``angle`` radians (Rodrigues)."""
+    a = np.asarray(axis, dtype=np.float64)
+    K = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+    return np.eye(3) + math.sin(angle) * K + (1 - math.cos(angle)) * (K @ K)
+
+
+def wrap_angle(angle: float) -> float:
+    """Angle wrapped to [-pi, pi), radians."""
+    return (angle + math.pi) % (2 * math.pi) - math.pi
+
+
+def frame_from_z(z: np.ndarray) -> np.ndarray:
+    """(3, 3) rotation whose third column is unit ``z`` (the first column is a deterministic perpendicular)."""
+    z = np.asarray(z, dtype=np.float64)
+    z = z / np.linalg.norm(z)
+    helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = np.cross(helper, z)
+    x /= np.linalg.norm(x)
+    return np.stack([x, np.cross(z, x), z], axis=-1)
+
+
+def mat4(R: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """(4, 4) homogeneous transform from a (3, 3) linear part and a (3,) translation."""
+    M = np.eye(4)
+    M[:3, :3] = R
+    M[:3, 3] = t
+    return M
+
+
+def box_uv(vertices: np.ndarray, faces: np.ndarray, tile_m: float = 1.0) -> np.ndarray:
+    """(F*3, 2) per-corner UVs by box projection (each face projected along its dominant normal axis), for
+    meshes without UVs; ``tile_m`` metres per texture repeat."""
+    tri = vertices[faces]  # (F, 3, 3)
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    dom = np.argmax(np.abs(n), axis=1)
+    keep = np.array([[1, 2], [0, 2], [0, 1]])[dom]  # (F, 2)
+    uv = np.take_along_axis(tri, keep[:, None, :].repeat(3, axis=1), axis=2)  # (F, 3, 2)
+    return (uv / tile_m).reshape(-1, 2)
+
+
+def sun_tracking_angle(axis: np.ndarray, normal: np.ndarray, sun_body: np.ndarray) -> float:
+    """The sampler's sun-tracking hinge angle (:func:`cpdgen.sampling.sun_tracking_angles`) for one part.
+
+    ``theta = atan2(((n0 x s_p) . a), n0 . s_p)`` with ``s_p = s - (s . a) a``, radians in (-pi, pi].
+    """
+    a = np.asarray(axis, dtype=np.float64)[None]
+    n0 = np.asarray(normal, dtype=np.float64)[None]
+    return float(sun_tracking_angles(np.asarray(sun_body, dtype=np.float64)[None], a, n0)[0, 0])

@@ -1,0 +1,83 @@
+"""Shared helpers of the backend tests: hand-made frame specs, tiny assets, backend requirements."""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+
+import numpy as np
+import pytest
+
+from cpdgen.frame import FrameSpec, SunSpec
+
+W, H = 160, 100
+F_PX = 250.0
+R_EARTH = 6371e3
+REQUIRE = os.environ.get("CPDGEN_REQUIRE_BACKENDS") == "1"
+
+
+def require(module: str, what: str) -> None:
+    """Skip visibly when ``module`` is missing -- or fail when CPDGEN_REQUIRE_BACKENDS=1 (CI's full environment)."""
+    if importlib.util.find_spec(module) is not None:
+        return
+    msg = f"{what} is not installed (python module {module!r})"
+    if REQUIRE:
+        pytest.fail(f"{msg}, and CPDGEN_REQUIRE_BACKENDS=1 requires every backend")
+    pytest.skip(msg)
+
+
+def K_of(fx=F_PX, fy=F_PX, cx=(W - 1) / 2, cy=(H - 1) / 2) -> np.ndarray:
+    """(3, 3) camera matrix; the default principal point is the exact sensor centre (OpenCV convention)."""
+    return np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
+
+
+def make_spec(
+    R=None,
+    t=(0.0, 0.0, 30.0),
+    sun=(0.3, -0.4, -0.85),
+    K=None,
+    panel_angles=None,
+    earth=None,
+    width=W,
+    height=H,
+    dist=None,
+    index=0,
+) -> FrameSpec:
+    """A FrameSpec by hand (camera frame vectors; ``sun`` is normalised)."""
+    s = np.asarray(sun, dtype=np.float64)
+    return FrameSpec(
+        index=index,
+        filename=f"img{index + 1:06d}.jpg",
+        split="train",
+        dataset_seed=0,
+        R_cam_from_body=np.eye(3) if R is None else np.asarray(R, dtype=np.float64),
+        t_cam_body_m=np.asarray(t, dtype=np.float64),
+        panel_angles_rad={} if panel_angles is None else dict(panel_angles),
+        sun=SunSpec(direction_cam=s / np.linalg.norm(s)),
+        earth=earth,
+        asset="test",
+        scene="test",
+        width=width,
+        height=height,
+        K=K_of() if K is None else np.asarray(K, dtype=np.float64),
+        dist_coeffs=np.zeros(5) if dist is None else np.asarray(dist, dtype=np.float64),
+    )
+
+
+def write_asset(folder, parts, keypoint_part):
+    """A minimal asset.yaml (no mesh file: the tests pass meshes directly) -> AssetMeta."""
+    import yaml
+
+    from cpdgen.assets import load_asset
+
+    folder.mkdir(parents=True, exist_ok=True)
+    data = {
+        "schema_version": 1,
+        "name": folder.name,
+        "mesh": "none.glb",
+        "bounding_radius_m": 3.0,
+        "parts": parts,
+        "keypoints": [{"name": "k0", "part": keypoint_part, "position": [0.0, 0.0, 0.0]}],
+    }
+    (folder / "asset.yaml").write_text(yaml.safe_dump(data))
+    return load_asset(str(folder / "asset.yaml"))
