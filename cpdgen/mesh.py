@@ -411,7 +411,7 @@ def material_textures(asset: AssetMeta) -> dict[str, dict[str, Path]]:
 _NEAR_M = 1e-6
 
 
-def _projected_triangles(
+def projected_triangles(
     asset: AssetMeta,
     meshes: Mapping[str, trimesh.Trimesh] | None,
     panel_angles_rad: AnglesLike,
@@ -421,8 +421,13 @@ def _projected_triangles(
     width: int,
     height: int,
     dist_coeffs: np.ndarray | None,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Projected triangles in front of the camera: (T, 3, 2) pixel coords, (T, 3) inverse depths, (T,) part ids."""
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The posed mesh's triangles in front of the camera (and, with distortion, near the field of view).
+
+    Returns:
+        (T, 3, 2) pixel coordinates (OpenCV convention, with distortion), (T, 3) inverse depths 1/z,
+        (T,) part ids (1 + index in ``asset.parts``) and (T, 3, 3) vertices in the camera frame, metres.
+    """
     meshes = load_part_meshes(asset) if meshes is None else meshes
     transforms = part_transforms(asset, panel_angles_rad)
     R = np.asarray(R_cam_from_body, dtype=np.float64).reshape(3, 3)
@@ -430,7 +435,7 @@ def _projected_triangles(
     K = np.asarray(K, dtype=np.float64).reshape(3, 3)
     has_dist = dist_coeffs is not None and np.any(np.asarray(dist_coeffs, dtype=np.float64) != 0)
     r_max = _max_normalised_radius(K, dist_coeffs, width, height) if has_dist else np.inf
-    uv_all, iz_all, id_all = [], [], []
+    uv_all, iz_all, id_all, cam_all = [], [], [], []
     for pid, part in enumerate(asset.parts, start=1):
         mesh = meshes[part.name]
         T = transforms[part.name]
@@ -466,9 +471,10 @@ def _projected_triangles(
         uv_all.append(uv[f])
         iz_all.append(1.0 / z[f])
         id_all.append(np.full(len(f), pid, dtype=np.int32))
+        cam_all.append(v_cam[f])
     if not uv_all:
-        return np.zeros((0, 3, 2)), np.zeros((0, 3)), np.zeros(0, dtype=np.int32)
-    return np.concatenate(uv_all), np.concatenate(iz_all), np.concatenate(id_all)
+        return np.zeros((0, 3, 2)), np.zeros((0, 3)), np.zeros(0, dtype=np.int32), np.zeros((0, 3, 3))
+    return np.concatenate(uv_all), np.concatenate(iz_all), np.concatenate(id_all), np.concatenate(cam_all)
 
 
 def _max_normalised_radius(K: np.ndarray, dist_coeffs: Any, width: int, height: int) -> float:
@@ -589,7 +595,7 @@ def part_index_mask(
     """
     if len(asset.parts) > 255:
         raise ValueError(f"asset {asset.name!r} has {len(asset.parts)} parts; part_index_mask supports up to 255")
-    uv, iz, ids = _projected_triangles(
+    uv, iz, ids, _ = projected_triangles(
         asset, meshes, panel_angles_rad, R_cam_from_body, t_cam_body_m, K, width, height, dist_coeffs
     )
     return _rasterize(uv, iz, ids, int(width), int(height), depth=True).astype(np.uint8)
@@ -607,7 +613,7 @@ def silhouette_mask(
     dist_coeffs: np.ndarray | None = None,
 ) -> np.ndarray:
     """(H, W) bool mask of the pixels whose centre the posed mesh covers. Arguments as :func:`part_index_mask`."""
-    uv, iz, ids = _projected_triangles(
+    uv, iz, ids, _ = projected_triangles(
         asset, meshes, panel_angles_rad, R_cam_from_body, t_cam_body_m, K, width, height, dist_coeffs
     )
     return _rasterize(uv, iz, ids, int(width), int(height), depth=False) > 0

@@ -24,7 +24,7 @@ from .assets import AssetMeta
 from .camera import CameraModel
 from .conventions import rotation_from_speed_quat
 from .frame import EARTH_PART, RenderResult
-from .mesh import _max_normalised_radius, _rasterize, load_part_meshes, part_transforms, silhouette_mask
+from .mesh import _rasterize, load_part_meshes, projected_triangles, silhouette_mask
 
 if TYPE_CHECKING:
     import trimesh
@@ -100,50 +100,16 @@ def analytic_render(
     """
     width, height = int(width), int(height)
     meshes = load_part_meshes(asset) if meshes is None else meshes
-    transforms = part_transforms(asset, panel_angles_rad)
-    R = np.asarray(R_cam_from_body, dtype=np.float64).reshape(3, 3)
-    t = np.asarray(t_cam_body_m, dtype=np.float64).reshape(3)
     K = np.asarray(K, dtype=np.float64).reshape(3, 3)
     dist = None if dist_coeffs is None else np.asarray(dist_coeffs, dtype=np.float64).reshape(-1)
     has_dist = dist is not None and bool(np.any(dist != 0))
-    r_max = _max_normalised_radius(K, dist, width, height) if has_dist else np.inf
-
-    tri_cam, tri_uv, tri_part = [], [], []
-    for pid, part in enumerate(asset.parts, start=1):
-        mesh = meshes[part.name]
-        T = transforms[part.name]
-        v = np.asarray(mesh.vertices, dtype=np.float64)
-        v_cam = (v @ (R @ T[:3, :3]).T) + (R @ T[:3, 3] + t)
-        faces = np.asarray(mesh.faces)
-        z = v_cam[:, 2]
-        ok_v = z > _NEAR_M
-        if has_dist:
-            with np.errstate(divide="ignore", invalid="ignore"):
-                ok_v &= np.hypot(v_cam[:, 0], v_cam[:, 1]) / z <= r_max
-        ok_f = ok_v[faces].all(axis=1)
-        if not ok_f.any():
-            continue
-        used = np.unique(faces[ok_f])
-        uv = np.full((len(v), 2), np.nan)
-        if has_dist:
-            import cv2
-
-            pts, _ = cv2.projectPoints(v_cam[used].reshape(-1, 1, 3), np.zeros(3), np.zeros(3), K, dist)
-            uv[used] = pts.reshape(-1, 2)
-        else:
-            h = v_cam[used] @ K.T
-            uv[used] = h[:, :2] / h[:, 2:3]
-        f = faces[ok_f]
-        tri_cam.append(v_cam[f])
-        tri_uv.append(uv[f])
-        tri_part.append(np.full(len(f), pid, dtype=np.int64))
+    uv, _, parts, cam = projected_triangles(
+        asset, meshes, panel_angles_rad, R_cam_from_body, t_cam_body_m, K, width, height, dist
+    )
     part_index = np.zeros((height, width), dtype=np.uint8)
     depth = np.full((height, width), np.inf, dtype=np.float32)
-    if not tri_uv:
+    if not len(uv):
         return part_index, depth
-    cam = np.concatenate(tri_cam)  # (T, 3, 3)
-    uv = np.concatenate(tri_uv)  # (T, 3, 2)
-    parts = np.concatenate(tri_part)
     # Rasterise triangle ids (1-based) with the z-buffer of cpdgen.mesh, then intersect rays with their planes.
     tri_id = _rasterize(uv, 1.0 / cam[..., 2], np.arange(1, len(uv) + 1, dtype=np.int32), width, height, depth=True)
     rows, cols = np.nonzero(tri_id)
