@@ -287,15 +287,28 @@ def dumps_jsonl(records: Iterable[dict[str, Any]]) -> str:
     return "".join(json.dumps(r, separators=(",", ":"), allow_nan=False) + "\n" for r in records)
 
 
-def write_keypoint_files(models_dir: Path, asset: AssetMeta) -> None:
-    """``tangoPoints.mat`` (tango3Dpoints, [3 x N] metres, as SLAB's consumers read), keypoints.json/.csv."""
+def write_mat(path: str | Path, variables: dict[str, Any]) -> None:
+    """MATLAB 5 ``.mat`` file (uncompressed), written atomically and reproducibly (fixed header text).
+
+    Args:
+        path: output file. variables: name -> numpy array (doubles as SLAB's files hold).
+    """
     from scipy.io import savemat
 
-    pts = asset.keypoints_rest
-    models_dir.mkdir(parents=True, exist_ok=True)
     buf = io.BytesIO()
-    savemat(buf, {"tango3Dpoints": pts.T.copy()}, do_compression=False, oned_as="column")
-    atomic_write_bytes(models_dir / "tangoPoints.mat", buf.getvalue())
+    savemat(buf, variables, do_compression=False, oned_as="column")
+    data = bytearray(buf.getvalue())
+    # The 116-byte text header holds a creation time: write a fixed one so that the file is reproducible.
+    data[:116] = b"MATLAB 5.0 MAT-file, Platform: posix, written by cpdgen".ljust(116, b" ")
+    atomic_write_bytes(path, bytes(data))
+
+
+def write_keypoint_files(models_dir: Path, asset: AssetMeta) -> None:
+    """``tangoPoints.mat`` ([3 x N] metres, as SLAB's consumers read it: ``tango3Dpoints`` for SPNv2 and
+    ``tango3Dpoints_refined`` for speedplusbaseline, the same array), and keypoints.json/.csv with names."""
+    pts = asset.keypoints_rest.T.copy()
+    models_dir.mkdir(parents=True, exist_ok=True)
+    write_mat(models_dir / "tangoPoints.mat", {"tango3Dpoints": pts, "tango3Dpoints_refined": pts})
     doc = {
         "asset": asset.name,
         "frame": "body (metres); keypoints of hinged parts at hinge angle 0 (see metadata panel_angles_rad)",

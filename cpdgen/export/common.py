@@ -335,15 +335,13 @@ def write_keypoints_mat(path: Path, keypoints_m: np.ndarray, extra: Mapping[str,
     SPNv2 (``core/utils/utils.py``) reads ``tango3Dpoints``; speedplusbaseline (``src/utils/utils.py``) reads
     ``tango3Dpoints_refined``; both names hold the same array.
     """
-    from scipy.io import savemat
+    from ..labels import write_mat
 
     pts = np.asarray(keypoints_m, dtype=np.float64).reshape(-1, 3).T.copy()
     d: dict[str, Any] = {"tango3Dpoints": pts, "tango3Dpoints_refined": pts}
     if extra:
         d.update(extra)
-    buf = io.BytesIO()
-    savemat(buf, d, do_compression=False, oned_as="column")
-    atomic_write_bytes(path, buf.getvalue())
+    write_mat(path, d)
 
 
 def format_csv_row(values: Sequence[Any]) -> str:

@@ -228,13 +228,9 @@ def export_slab_krn(
 
 
 def _write_classes(path: Path, classes: np.ndarray) -> None:
-    import io
+    from ..labels import write_mat
 
-    from scipy.io import savemat
-
-    buf = io.BytesIO()
-    savemat(buf, {"qClass": np.asarray(classes, dtype=np.float64)}, do_compression=False)
-    atomic_write_bytes(path, buf.getvalue())
+    write_mat(path, {"qClass": np.asarray(classes, dtype=np.float64)})
 
 
 def export_slab_spnv2(
