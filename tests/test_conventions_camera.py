@@ -77,9 +77,10 @@ def test_projection_equals_speed_formula_and_opencv(q, p, dist, ox, oy):
     # OpenCV's projection (distortion, K) on the camera-frame points ...
     uv_cv, _ = cv2.projectPoints(p_cam, np.zeros(3), np.zeros(3), SPEEDPLUS.K, SPEEDPLUS.dist)
     np.testing.assert_allclose(SPEEDPLUS.project(pts, R, t), uv_cv[:, 0, :], atol=1e-6, rtol=0)
-    # ... and with the pose as a Rodrigues vector, away from 180 deg where cv2.Rodrigues loses digits
+    # ... and with the pose as a Rodrigues vector, where cv2.Rodrigues is exact: it rounds angles below 1e-5 rad
+    # to zero and loses digits near 180 deg
     rvec, _ = cv2.Rodrigues(R)
-    if np.linalg.norm(rvec) < 3.0:
+    if 1e-4 < np.linalg.norm(rvec) < 3.0:
         uv_cv, _ = cv2.projectPoints(pts, rvec, t, SPEEDPLUS.K, SPEEDPLUS.dist)
         np.testing.assert_allclose(SPEEDPLUS.project(pts, R, t), uv_cv[:, 0, :], atol=1e-6, rtol=0)
 
