@@ -436,18 +436,6 @@ def _cmd_crosscheck(args: argparse.Namespace) -> int:
     return EXIT_OK if rep.get("passed") else EXIT_FAIL
 
 
-def _net_table(ev: dict) -> str:
-    rows = [f"{'model':<14} {'E (SPEC2019)':>12} {'SPEC2021':>9} {'e_q deg':>16} {'e_t m':>16} {'n':>5}"]
-    for name, b in ev.get("backends", {}).items():
-        m = b.get("pipeline", b)
-        rows.append(
-            f"{name:<14} {m.get('spec2019', float('nan')):>12.4f} {m.get('spec2021', float('nan')):>9.4f} "
-            f"{m.get('e_q_deg_mean', float('nan')):>7.3f} +- {m.get('e_q_deg_std', float('nan')):<6.3f} "
-            f"{m.get('e_t_m_mean', float('nan')):>7.3f} +- {m.get('e_t_m_std', float('nan')):<6.3f} {m.get('n', 0):>5}"
-        )
-    return "\n".join(rows)
-
-
 def _cmd_validate(args: argparse.Namespace) -> int:
     try:
         from .net.validate import run_validate
@@ -466,24 +454,21 @@ def _cmd_validate(args: argparse.Namespace) -> int:
         pretrained=not args.no_pretrained,
         seed=args.seed,
     )
-    ev = res.get("evaluation", {})
-    print(_net_table(ev))
-    tpu = res.get("edgetpu", {})
-    if tpu:
-        print(f"Edge TPU check: {tpu}")
-    print(f"run folder: {res.get('out_dir', args.out or Path(args.data) / 'runs' / args.model)}")
+    out = Path(res["out_dir"])
+    for md in sorted(out.glob("eval_*.md")) + [out / "edgetpu_report.md"]:
+        if md.is_file():
+            print(md.read_text().split("\n## dn_int8")[0].rstrip() + "\n")
+    print(f"run folder: {out} (checkpoints, float and int8 .tflite, run.json, Edge TPU report)")
     return EXIT_OK
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     try:
-        from .net.evaluate import run_evaluate
+        from .net.evaluate import run_evaluate, tables_markdown
     except ImportError as exc:
         print(f"cpdgen evaluate: {exc}", file=sys.stderr)
         return EXIT_FAIL
-    ev = run_evaluate(args.data, args.checkpoint, args.split)
-    print(f"split {ev.get('split')}: {ev.get('n')} images")
-    print(_net_table(ev))
+    print(tables_markdown(run_evaluate(args.data, args.checkpoint, args.split)))
     return EXIT_OK
 
 

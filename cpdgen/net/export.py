@@ -1,0 +1,143 @@
+"""TFLite export (float and full-integer int8) and the LiteRT runtime used in evaluation.
+
+int8 export: post-training full-integer quantization with TFLiteConverter (``Optimize.DEFAULT``, a representative
+dataset of generated images, ``TFLITE_BUILTINS_INT8`` only, so conversion fails instead of leaving a float op).
+Every internal tensor is int8 (biases int32); input and output stay float32, as in the paper, so the file starts
+with a QUANTIZE and ends with a DEQUANTIZE (these two run on the CPU beside an Edge TPU, by design).
+
+Models are exported with a static batch of 1 (the Edge TPU needs static shapes), from a concrete function.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ._tf import tf
+
+log = logging.getLogger(__name__)
+
+__all__ = ["export_tflite", "TFLiteModel", "tflite_info"]
+
+
+def _concrete(model: Any) -> Any:
+    t = tf()
+    shape = [1, *model.input_shape[1:]]
+    fn = t.function(lambda x: model(x, training=False), input_signature=[t.TensorSpec(shape, t.float32)])
+    return fn.get_concrete_function()
+
+
+def export_tflite(
+    model: Any,
+    path: str | Path,
+    representative: np.ndarray | None = None,
+    int8: bool = False,
+) -> dict[str, Any]:
+    """Convert a Keras model to ``path``.
+
+    Args:
+        representative: (N, ...) float32 inputs for calibration (required for int8), e.g. 100 generated images.
+        int8: full-integer quantization (float I/O); otherwise a float32 TFLite model.
+
+    Returns:
+        ``{"path", "bytes", "seconds", "int8", "representative"}``.
+    """
+    t = tf()
+    path = Path(path)
+    t0 = time.perf_counter()
+    conc = _concrete(model)
+    conv = t.lite.TFLiteConverter.from_concrete_functions([conc])
+    if int8:
+        if representative is None or not len(representative):
+            raise ValueError("int8 export needs a representative dataset")
+        rep = np.asarray(representative, dtype=np.float32)
+
+        def gen() -> Iterator[list[np.ndarray]]:
+            for i in range(len(rep)):
+                yield [rep[i : i + 1]]
+
+        conv.optimizations = [t.lite.Optimize.DEFAULT]
+        conv.representative_dataset = gen
+        conv.target_spec.supported_ops = [t.lite.OpsSet.TFLITE_BUILTINS_INT8]
+        conv.inference_input_type = t.float32
+        conv.inference_output_type = t.float32
+    data = conv.convert()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_bytes(data)
+    dt = time.perf_counter() - t0
+    log.info("wrote %s (%.1f KiB, %s, %.1fs)", path, len(data) / 1024, "int8" if int8 else "float", dt)
+    return {
+        "path": str(path),
+        "bytes": len(data),
+        "seconds": dt,
+        "int8": int8,
+        "representative": 0 if representative is None else len(representative),
+    }
+
+
+class TFLiteModel:
+    """A ``.tflite`` file run by the LiteRT interpreter (``ai_edge_litert``), one image at a time.
+
+    Calling it with (B, ...) float32 inputs returns (B, ...) float32 outputs (loops over the batch: the files have
+    a static batch of 1). Quantized inputs/outputs, if any, are (de)quantized here with the file's parameters.
+    ``delegate``: a loaded delegate (e.g. the Edge TPU's) or None for the CPU.
+    """
+
+    def __init__(self, path: str | Path, threads: int | None = None, delegate: Any = None):
+        from ai_edge_litert.interpreter import Interpreter
+
+        self.path = Path(path)
+        kw: dict[str, Any] = {"model_path": str(self.path), "num_threads": threads or 1}
+        if delegate is not None:
+            kw["experimental_delegates"] = [delegate]
+        self.interp = Interpreter(**kw)
+        self.interp.allocate_tensors()
+        self.inp = self.interp.get_input_details()[0]
+        self.out = self.interp.get_output_details()[0]
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        outs = []
+        for xi in np.asarray(x, dtype=np.float32):
+            v = xi[None]
+            if self.inp["dtype"] != np.float32:
+                s, z = self.inp["quantization"]
+                v = np.clip(np.round(v / s + z), -128, 127).astype(self.inp["dtype"])
+            self.interp.set_tensor(self.inp["index"], v)
+            self.interp.invoke()
+            o = self.interp.get_tensor(self.out["index"])
+            if self.out["dtype"] != np.float32:
+                s, z = self.out["quantization"]
+                o = (o.astype(np.float32) - z) * s
+            outs.append(o[0].copy())
+        return np.stack(outs)
+
+    def latency_ms(self, x: np.ndarray, repeats: int = 20, warmup: int = 3) -> float:
+        """Median wall time of one invoke on ``x`` (1, ...), milliseconds."""
+        v = np.asarray(x, dtype=np.float32)[:1]
+        for _ in range(warmup):
+            self(v)
+        ts = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            self(v)
+            ts.append(time.perf_counter() - t0)
+        return float(np.median(ts) * 1e3)
+
+
+def tflite_info(path: str | Path) -> dict[str, Any]:
+    """Input/output details of a .tflite file (dtype names, shapes, quantization)."""
+    m = TFLiteModel(path)
+
+    def d(x: dict[str, Any]) -> dict[str, Any]:
+        return {
+            "dtype": np.dtype(x["dtype"]).name,
+            "shape": [int(v) for v in x["shape"]],
+            "quant": list(x["quantization"]),
+        }
+
+    return {"input": d(m.inp), "output": d(m.out), "bytes": Path(path).stat().st_size}

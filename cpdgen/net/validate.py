@@ -1,0 +1,208 @@
+"""``cpdgen validate``: train the reference pipeline on a generated dataset, export it, check it, score it.
+
+Steps (all results in ``out_dir``): load the train split and the evaluation split ('test' if present, else
+'validation'); score the untrained RN (E of an untrained network, the baseline that shows the pipeline learns);
+train the DN and the RN; save their weights; export both to float and full-integer int8 TFLite (representative
+set drawn from the training images); run the Edge TPU readiness check on the int8 files; evaluate Keras float,
+TFLite float and TFLite int8 through the same host pipeline. Writes ``run.json``, ``dn.weights.h5``,
+``rn.weights.h5``, ``{dn,rn}_{float,int8}.tflite``, ``edgetpu_report.{json,md}``, ``eval_<split>.{json,md}``.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import time
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ._tf import set_threads, tf
+from .data import Augment, dn_batch, load_dataset_info, load_split, rn_batch
+from .detector import DN_INPUT, build_detector
+from .edgetpu import check_edgetpu, write_report
+from .efficientnet_lite import VARIANTS, count_macs, count_params
+from .evaluate import evaluate_rn_on_gt, keras_fn, run_evaluate
+from .export import export_tflite
+from .regressor import build_regressor
+from .train import TrainConfig, train_detector, train_regressor
+
+log = logging.getLogger(__name__)
+
+__all__ = ["run_validate"]
+
+
+def _device(device: str) -> str:
+    t = tf()
+    if device == "cpu":
+        try:
+            t.config.set_visible_devices([], "GPU")
+        except RuntimeError:
+            pass
+        return "cpu"
+    if device == "cuda":
+        if not t.config.list_physical_devices("GPU"):
+            raise RuntimeError("--device cuda: TensorFlow sees no CUDA GPU (this build/machine is CPU-only)")
+        return "cuda"
+    raise ValueError(f"device must be 'cpu' or 'cuda', got {device!r}")
+
+
+def run_validate(
+    root: str | Path,
+    model: str = "lite0",
+    epochs: int = 30,
+    max_minutes: float | None = None,
+    device: str = "cpu",
+    out_dir: str | Path | None = None,
+    *,
+    rn_input_size: int | None = None,
+    dn_input_size: int = DN_INPUT,
+    batch_size: int = 16,
+    dn_epochs: int | None = None,
+    dn_batch_size: int | None = None,
+    rep_samples: int = 100,
+    seed: int = 0,
+    pretrained: bool = True,
+    threads: int | None = None,
+    eval_split: str | None = None,
+    train_limit: int | None = None,
+    eval_limit: int | None = None,
+    lr_peak: float = 3e-3,
+    dn_lr_peak: float = 2e-3,
+    warmup_epochs: float = 10.0,
+    augment: Augment | None = None,
+    enlarge: float = 1.15,
+    edgetpu_check: bool = True,
+    backends: tuple[str, ...] = ("keras", "tflite_float", "tflite_int8"),
+) -> dict[str, Any]:
+    """Train, export, check and evaluate the pipeline on the dataset at ``root``.
+
+    Args:
+        model: RN variant 'lite0'..'lite4' (input size of Table 5 unless ``rn_input_size``).
+        epochs: RN epochs; ``dn_epochs`` (default: the same) for the DN.
+        max_minutes: wall-clock budget of the two trainings together (DN gets a quarter, RN the rest).
+        device: 'cpu' or 'cuda' (TensorFlow GPU; raises when none is visible).
+        out_dir: run folder (default ``<root>/runs/<model>``).
+        rep_samples: images in the int8 calibration (representative) set.
+        pretrained: ImageNet initialisation of the backbone where a weight package exists.
+        threads: TensorFlow / LiteRT threads (default: TensorFlow's choice; LiteRT 1).
+
+    Returns:
+        Summary dict (also ``run.json``): config, training histories, untrained baseline, exports, Edge TPU check
+        summary and the evaluation (``evaluation``: run_evaluate's dict).
+    """
+    t_start = time.perf_counter()
+    set_threads(threads)
+    dev = _device(device)
+    from ._tf import keras
+
+    keras().utils.set_random_seed(int(seed))
+    info = load_dataset_info(root)
+    out = Path(out_dir) if out_dir is not None else Path(root) / "runs" / model
+    out.mkdir(parents=True, exist_ok=True)
+    ev_split = eval_split or ("test" if "test" in info.splits else "validation")
+    if ev_split not in info.splits:
+        raise ValueError(f"{root}: no {ev_split!r} split (have {info.splits})")
+    train = load_split(info, "train", train_limit)
+    evald = load_split(info, ev_split, eval_limit)
+    K = len(info.keypoint_names)
+    rsz = int(rn_input_size or VARIANTS[model].input_size)
+    log.info("%s: %d train, %d %s images, K=%d; RN %s at %d px", root, len(train), len(evald), ev_split, K, model, rsz)
+
+    rn, rn_info = build_regressor(model, K, rsz, weights="imagenet" if pretrained else None)
+    dn = build_detector(dn_input_size)
+    untrained = evaluate_rn_on_gt(evald, info, keras_fn(rn), rsz, enlarge)
+    log.info("untrained RN on ground-truth ROIs: E %.4f", untrained["pose"]["spec2019"])
+
+    budget = None if max_minutes is None else max_minutes * 60.0
+    aug = augment or Augment()
+    dn_cfg = TrainConfig(
+        epochs=int(dn_epochs or epochs),
+        batch_size=int(dn_batch_size or batch_size),
+        lr_peak=dn_lr_peak,
+        warmup_epochs=warmup_epochs,
+        seed=seed,
+        max_seconds=None if budget is None else 0.25 * budget,
+        augment=aug,
+    )
+    t0 = time.perf_counter()
+    dn_hist = train_detector(dn, train, dn_cfg, dn_input_size)
+    rn_budget = None if budget is None else max(budget - (time.perf_counter() - t0), 0.1 * budget)
+    rn_cfg = replace(dn_cfg, epochs=int(epochs), batch_size=int(batch_size), lr_peak=lr_peak, max_seconds=rn_budget)
+    rn_hist = train_regressor(rn, train, rn_cfg, rsz, val_data=evald)
+    dn.save_weights(str(out / "dn.weights.h5"))
+    rn.save_weights(str(out / "rn.weights.h5"))
+
+    rng = np.random.default_rng(seed)
+    ridx = rng.choice(len(train), size=min(rep_samples, len(train)), replace=False)
+    rep_dn, _, _ = dn_batch(train, ridx, dn_input_size)
+    rep_rn, _, _ = rn_batch(train, ridx, rsz, enlarge=enlarge)
+    exports = {
+        "dn_float": export_tflite(dn, out / "dn_float.tflite"),
+        "dn_int8": export_tflite(dn, out / "dn_int8.tflite", rep_dn, int8=True),
+        "rn_float": export_tflite(rn, out / "rn_float.tflite"),
+        "rn_int8": export_tflite(rn, out / "rn_int8.tflite", rep_rn, int8=True),
+    }
+    etpu: dict[str, Any] = {}
+    if edgetpu_check:
+        reps = {k: check_edgetpu(out / f"{k}.tflite") for k in ("dn_int8", "rn_int8")}
+        write_report(reps, out)
+        etpu = {
+            k: {
+                "ok": r["ok"],
+                "n_ops": r["n_ops"],
+                "n_tpu": r["n_tpu"],
+                "n_cpu_boundary": r["n_cpu_boundary"],
+                "n_cpu_fallback": r["n_cpu_fallback"],
+                "first_unsupported": r["first_unsupported"],
+                "constant_bytes": r["constant_bytes"],
+                "fits_sram": r["fits_sram"],
+                "op_counts": {op: c["count"] for op, c in r["op_counts"].items()},
+            }
+            for k, r in reps.items()
+        }
+    meta = {
+        "variant": model,
+        "n_keypoints": K,
+        "keypoint_names": info.keypoint_names,
+        "rigid_keypoints": info.rigid_keypoints.tolist(),
+        "rn_input_size": rsz,
+        "dn_input_size": dn_input_size,
+        "enlarge": enlarge,
+        "dataset": str(Path(root).resolve()),
+        "train_images": len(train),
+        "eval_split": ev_split,
+        "eval_images": len(evald),
+        "device": dev,
+        "seed": seed,
+        "pretrained": rn_info["pretrained"],
+        "rn_train": rn_cfg.to_dict(),
+        "dn_train": dn_cfg.to_dict(),
+        "rn_history": rn_hist,
+        "dn_history": dn_hist,
+        "params": {"dn": count_params(dn), "rn": count_params(rn)},
+        "macs": {"dn": count_macs(dn), "rn": count_macs(rn)},
+        "exports": exports,
+        "edgetpu": etpu,
+        "untrained_gt_roi": untrained,
+    }
+    (out / "run.json").write_text(json.dumps(meta, indent=1, default=str))
+    ev = run_evaluate(root, out, ev_split, backends=backends, threads=threads or 1, limit=eval_limit)
+    meta["evaluation"] = {
+        k: {
+            "E": v["pipeline"]["pose"]["spec2019"],
+            "spec2021": v["pipeline"]["pose"]["spec2021"],
+            "E_rigid": v["pipeline"]["pose_rigid"]["spec2019"],
+            "E_gt_roi": v["gt_roi"]["pose"]["spec2019"],
+            "iou_mean": v["pipeline"]["dn"]["iou_mean"],
+            "roi_accuracy": v["pipeline"]["dn"]["roi_accuracy"],
+            "latency_ms": v["pipeline"]["latency_ms"],
+        }
+        for k, v in ev["backends"].items()
+    }
+    meta["seconds"] = time.perf_counter() - t_start
+    (out / "run.json").write_text(json.dumps(meta, indent=1, default=str))
+    meta["out_dir"] = str(out)
+    return meta

@@ -1,0 +1,83 @@
+"""Tiny end-to-end run of the reference pipeline on renderer-free frames: DN, RN, PnP, metrics, int8 export,
+LiteRT int8 inference and the Edge TPU report (which must find no CPU fallback)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+pytest.importorskip("tensorflow")
+pytest.importorskip("ai_edge_litert")
+
+from analytic_backend import AnalyticBackend  # noqa: E402
+
+from cpdgen.config import load_config  # noqa: E402
+from cpdgen.pipeline import ShardRenderer, merge  # noqa: E402
+
+OVR = ["camera.width=320", "camera.height=200", "camera.pixel_pitch_um=35.16", "dataset.frames=16"]
+
+
+@pytest.fixture(scope="module")
+def dataset(root, tmp_path_factory):
+    out = tmp_path_factory.mktemp("netdata")
+    cfg = load_config(root / "configs/demo.yaml", OVR)
+    ShardRenderer(cfg, out, range(16), progress=False, backend_factory=lambda n, c, a, s: AnalyticBackend(a)).run()
+    merge(out)
+    return out
+
+
+@pytest.mark.slow
+def test_tiny_end_to_end(dataset, tmp_path, capsys):
+    from cpdgen.net.evaluate import run_evaluate
+    from cpdgen.net.validate import run_validate
+
+    out = tmp_path / "run"
+    r = run_validate(
+        dataset,
+        "lite0",
+        1,
+        out_dir=out,
+        rn_input_size=96,
+        dn_input_size=128,
+        batch_size=8,
+        rep_samples=6,
+        pretrained=False,
+        threads=2,
+    )
+    for f in ("run.json", "dn.weights.h5", "rn.weights.h5", "edgetpu_report.json", "edgetpu_report.md"):
+        assert (out / f).is_file(), f
+    for f in ("dn_float", "dn_int8", "rn_float", "rn_int8"):
+        assert (out / f"{f}.tflite").is_file()
+    assert r["rn_history"]["epochs_run"] == 1 and r["dn_history"]["epochs_run"] == 1
+    # Edge TPU readiness: everything maps except the float boundary
+    for k in ("dn_int8", "rn_int8"):
+        e = r["edgetpu"][k]
+        assert e["ok"] and e["n_cpu_fallback"] == 0 and e["first_unsupported"] is None, e
+        assert e["n_cpu_boundary"] == 2 and e["n_tpu"] == e["n_ops"] - 2
+    assert set(r["edgetpu"]["rn_int8"]["op_counts"]) <= {
+        "QUANTIZE",
+        "CONV_2D",
+        "DEPTHWISE_CONV_2D",
+        "ADD",
+        "RESHAPE",
+        "DEQUANTIZE",
+    }
+    rep = json.loads((out / "edgetpu_report.json").read_text())
+    assert rep["rn_int8"]["tensor_types"].get("FLOAT32") == 2  # only the model's input and output
+    # evaluation of the three backends, int8 through LiteRT, metrics from cpdgen.metrics
+    assert set(r["evaluation"]) == {"keras", "tflite_float", "tflite_int8"}
+    ev = run_evaluate(dataset, out, "test", backends=("tflite_int8",))
+    assert ev["split"] == "validation"  # no test split: falls back
+    p = ev["backends"]["tflite_int8"]["pipeline"]
+    assert set(p["pose"]) >= {"spec2019", "spec2021", "e_q_deg_mean", "e_q_deg_std", "e_t_m_mean", "e_t_m_std"}
+    assert 0.0 <= p["dn"]["roi_accuracy"] <= 1.0 and 0.0 <= p["dn"]["iou_mean"] <= 1.0
+    assert p["latency_ms"]["total"] > 0
+    assert (out / "eval_validation.md").read_text().startswith("# Evaluation")
+
+    # the CLI prints the paper-shaped tables of the same run
+    from cpdgen.cli import main
+
+    assert main(["evaluate", str(dataset), "--checkpoint", str(out), "--split", "validation"]) == 0
+    printed = capsys.readouterr().out
+    assert "# Evaluation on `validation`" in printed and "| tflite_int8 |" in printed
