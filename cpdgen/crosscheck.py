@@ -7,10 +7,11 @@ dataset (normally rendered by Blender) with Mitsuba from the frame records alone
 through :func:`cpdgen.labels.frame_spec`, exactly as the pipeline built the Blender spec), reads the kept Blender
 EXRs (``<root>/render/exr/``) and compares:
 
-* per-part, whole-target and Earth mask IoU (masks are exact first-hit ids in both renderers);
+* per-part and whole-target mask IoU (exact first-hit ids in both renderers), and Earth mask IoU (the solid Earth
+  is labelled from the exact ray-sphere test in both backends, so this checks the Earth's pose, not a renderer);
 * centroid offset of the target (and of each part) between the two masks, pixels;
 * keypoints: the fraction of the record's in-frame keypoints that fall inside each renderer's target mask
-  dilated by ``keypoint_dilate_px`` (a keypoint of an occluded corner still projects inside the silhouette);
+  dilated by ``keypoint_dilate_px`` (reported), and the fraction on which the two renders agree (judged);
 * mean radiance ratio Mitsuba / Blender (Rec.709 luminance) over the pixels both call target, and Earth.
 
 It writes ``crosscheck.json`` and one PNG per frame (Blender | Mitsuba | mask difference) into ``out_dir`` and
@@ -47,7 +48,8 @@ DEFAULT_THRESHOLDS: dict[str, Any] = {
     "earth_iou_min": 0.98,
     # offset of the target's mask centroid between the renders, pixels
     "centroid_px_max": 0.5,
-    # per renderer: fraction of in-frame keypoints inside the target mask dilated by keypoint_dilate_px
+    # fraction of in-frame keypoints on which the renders agree (inside both target masks dilated by
+    # keypoint_dilate_px, or outside both); each renderer's own fraction inside is reported
     "keypoint_fraction_min": 0.95,
     "keypoint_dilate_px": 2,
     # Mitsuba / Blender mean luminance over common target (Earth) pixels: [low, high] or None (reported only)
@@ -104,6 +106,25 @@ def keypoint_fraction(mask: np.ndarray, keypoints_px: np.ndarray, in_frame: np.n
     j = np.clip(np.rint(kp[sel, 0]).astype(np.int64), 0, w - 1)
     i = np.clip(np.rint(kp[sel, 1]).astype(np.int64), 0, h - 1)
     return float(m[i, j].astype(bool).mean())
+
+
+def keypoint_agreement(
+    mask_a: np.ndarray, mask_b: np.ndarray, keypoints_px: np.ndarray, in_frame: np.ndarray, dilate_px: int
+) -> float | None:
+    """Fraction of the in-frame keypoints that are inside both dilated masks or outside both (None: none in frame)."""
+    kp = np.asarray(keypoints_px, dtype=np.float64).reshape(-1, 2)
+    sel = np.asarray(in_frame, dtype=bool).reshape(-1) & np.isfinite(kp).all(axis=1)
+    if not sel.any():
+        return None
+    k = np.ones((2 * dilate_px + 1, 2 * dilate_px + 1), np.uint8)
+    inside = []
+    for m in (mask_a, mask_b):
+        md = cv2.dilate(m.astype(np.uint8), k) if dilate_px > 0 else m.astype(np.uint8)
+        h, w = md.shape
+        j = np.clip(np.rint(kp[sel, 0]).astype(np.int64), 0, w - 1)
+        i = np.clip(np.rint(kp[sel, 1]).astype(np.int64), 0, h - 1)
+        inside.append(md[i, j].astype(bool))
+    return float((inside[0] == inside[1]).mean())
 
 
 def _mean_luma(color: np.ndarray, m: np.ndarray) -> float | None:
@@ -175,8 +196,10 @@ def compare_renders(
             "blender": keypoint_fraction(ta, keypoints_px, keypoints_in_frame, dil),
             "mitsuba": keypoint_fraction(tb, keypoints_px, keypoints_in_frame, dil),
         }
+        out["keypoints_agree"] = keypoint_agreement(ta, tb, keypoints_px, keypoints_in_frame, dil)
     else:
         out["keypoints_inside"] = {"blender": None, "mitsuba": None}
+        out["keypoints_agree"] = None
     out["radiance_target"] = {"blender": _mean_luma(ref.color, both), "mitsuba": _mean_luma(test.color, both)}
     out["radiance_ratio_target"] = _ratio(out["radiance_target"]["mitsuba"], out["radiance_target"]["blender"])
     eb_both = ea & eb
@@ -206,12 +229,13 @@ def compare_renders(
         and out["centroid_px"] > th["centroid_px_max"]
     ):
         fails.append(f"target centroid offset {out['centroid_px']:.3f} px > {th['centroid_px_max']}")
-    if th["keypoint_fraction_min"] is not None:
-        for who, f in out["keypoints_inside"].items():
-            if f is not None and f < th["keypoint_fraction_min"]:
-                fails.append(
-                    f"{who}: {f:.1%} of in-frame keypoints inside the mask < {th['keypoint_fraction_min']:.0%}"
-                )
+    # Keypoints: the renders must agree on which in-frame keypoints fall on the target. (A keypoint can be off
+    # both silhouettes for a legitimate reason: the tip of a panel seen edge-on covers no pixel centre.)
+    agree = out["keypoints_agree"]
+    if th["keypoint_fraction_min"] is not None and agree is not None and agree < th["keypoint_fraction_min"]:
+        fails.append(
+            f"the renders agree on {agree:.1%} of the in-frame keypoints < {th['keypoint_fraction_min']:.0%}"
+        )
     for key in ("radiance_ratio_target", "radiance_ratio_earth"):
         rng = th[key]
         if rng is not None and out[key] is not None and not (rng[0] <= out[key] <= rng[1]):

@@ -430,7 +430,7 @@ def test_a_frame_does_not_depend_on_what_was_rendered_before():
 
 def test_label_earth_is_the_exact_sphere_and_keeps_the_target():
     """The Earth mask / depth come from the ray-sphere test of each pixel centre (pure numpy, no bpy)."""
-    from cpdgen.backends.blender import label_earth
+    from cpdgen.backends.geometry import label_earth
     from cpdgen.frame import EARTH_PART
 
     K = np.array([[100.0, 0, 79.5], [0, 100.0, 49.5], [0, 0, 1]])

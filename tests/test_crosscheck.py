@@ -83,7 +83,7 @@ def test_compare_renders_metrics():
     assert m["target_iou"] == pytest.approx(290 / 310)
     assert m["centroid_px"] == pytest.approx(1.0)
     assert m["parts"]["a"]["iou"] == pytest.approx(190 / 210) and m["parts"]["b"]["centroid_px"] == pytest.approx(1)
-    assert m["keypoints_inside"] == {"blender": 1.0, "mitsuba": 1.0}
+    assert m["keypoints_inside"] == {"blender": 1.0, "mitsuba": 1.0} and m["keypoints_agree"] == 1.0
     assert m["radiance_ratio_target"] == pytest.approx(2.0)
     assert not m["passed"] and any("centroid" in f for f in m["failures"])
     same = compare_renders(result(a), result(a))
@@ -210,3 +210,19 @@ def test_broken_convention_fails(blender_dataset, mitsuba_backend, tmp_path, bro
         assert all(any("centroid" in f for f in e["failures"]) for e in rep["frames"].values())
     else:
         assert rep["summary"]["target_iou_min"] < 0.5
+
+
+def test_keypoint_agreement_not_presence_is_judged():
+    """A keypoint off both silhouettes (an edge-on panel tip) is agreement; off one of them is a failure."""
+    from cpdgen.crosscheck import keypoint_agreement
+
+    a = np.zeros((20, 20), bool)
+    a[5:10, 5:10] = True
+    b = a.copy()
+    kp = np.array([[7.0, 7.0], [15.0, 15.0]])  # inside both, outside both
+    assert keypoint_agreement(a, b, kp, np.array([True, True]), 1) == 1.0
+    b[:] = False
+    b[5:10, 12:17] = True
+    assert keypoint_agreement(a, b, kp, np.array([True, True]), 1) == 0.5
+    r = compare_renders(result(a.astype(np.uint8)), result(a.astype(np.uint8)), kp, np.array([True, True]))
+    assert r["passed"] and r["keypoints_inside"]["blender"] == 0.5

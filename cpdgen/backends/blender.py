@@ -65,9 +65,9 @@ from . import BackendUnavailable
 from .distort import distort_image, has_distortion, pinhole_canvas
 from .geometry import box_uv as _box_uv
 from .geometry import frame_from_z as _frame_from_z
+from .geometry import label_earth, sun_tracking_angle
 from .geometry import mat4 as _mat4
 from .geometry import rot as _rot
-from .geometry import sun_tracking_angle
 from .geometry import wrap_angle as _wrap
 
 if TYPE_CHECKING:
@@ -730,37 +730,6 @@ class BlenderBackend:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
-
-
-def label_earth(part: np.ndarray, depth: np.ndarray, K: np.ndarray, centre_cam_m: np.ndarray, radius_m: float) -> None:
-    """Label the non-target pixels Earth or background from the exact ray-sphere test of each pixel centre.
-
-    Cycles writes its data passes at the first hit of the first sample, and the semi-transparent cloud and
-    atmosphere shells stochastically stop that hit (a speckle of background pixels on the disc, a band of Earth
-    pixels beyond the limb). The Earth is a sphere at a known place, so its mask and planar depth are computed
-    exactly instead, in place. Target pixels (ids 1..P, opaque surfaces) are kept as rendered.
-
-    Args:
-        part: (H, W) uint8 part index (modified). depth: (H, W) float32 planar depth, metres (modified).
-        K: (3, 3) pinhole camera matrix of these passes. centre_cam_m: (3,) Earth centre, camera frame.
-        radius_m: Earth radius, metres.
-    """
-    H, W = part.shape
-    c = np.asarray(centre_cam_m, dtype=np.float64)
-    u, v = np.meshgrid(np.arange(W, dtype=np.float64), np.arange(H, dtype=np.float64))
-    x = (u - K[0, 2]) / K[0, 0]
-    y = (v - K[1, 2]) / K[1, 1]
-    inv = 1.0 / np.sqrt(x * x + y * y + 1.0)  # ray d = (x, y, 1) * inv
-    dc = (x * c[0] + y * c[1] + c[2]) * inv  # d . c
-    disc = dc * dc - (c @ c - radius_m * radius_m)
-    hit = (disc >= 0.0) & (dc > 0.0)
-    t = dc - np.sqrt(np.where(hit, disc, 0.0))  # distance along the ray to the near intersection
-    free = (part == BACKGROUND_PART) | (part == EARTH_PART)
-    earth = free & hit & (t > 0)
-    part[free] = BACKGROUND_PART
-    part[earth] = EARTH_PART
-    depth[free] = np.inf
-    depth[earth] = (t * inv)[earth].astype(np.float32)  # planar depth = t * d_z
 
 
 def _libc_flush() -> None:

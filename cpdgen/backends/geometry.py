@@ -6,9 +6,10 @@ import math
 
 import numpy as np
 
+from ..frame import BACKGROUND_PART, EARTH_PART
 from ..sampling import sun_tracking_angles
 
-__all__ = ["box_uv", "frame_from_z", "mat4", "rot", "sun_tracking_angle", "wrap_angle"]
+__all__ = ["box_uv", "frame_from_z", "label_earth", "mat4", "rot", "sun_tracking_angle", "wrap_angle"]
 
 
 def rot(axis: np.ndarray, angle: float) -> np.ndarray:
@@ -60,3 +61,35 @@ def sun_tracking_angle(axis: np.ndarray, normal: np.ndarray, sun_body: np.ndarra
     a = np.asarray(axis, dtype=np.float64)[None]
     n0 = np.asarray(normal, dtype=np.float64)[None]
     return float(sun_tracking_angles(np.asarray(sun_body, dtype=np.float64)[None], a, n0)[0, 0])
+
+
+def label_earth(part: np.ndarray, depth: np.ndarray, K: np.ndarray, centre_cam_m: np.ndarray, radius_m: float) -> None:
+    """Label the non-target pixels Earth or background from the exact ray-sphere test of each pixel centre.
+
+    Both backends label the Earth this way: the label is the solid Earth, whatever cloud or atmosphere shell a
+    renderer draws above it (Cycles writes its data passes at the first hit of the first sample, and its
+    semi-transparent shells stochastically stop that hit; Mitsuba's first hit is the cloud shell, 10 km above the
+    ground). The Earth is a sphere at a known place, so its mask and planar depth are computed exactly, in place.
+    Target pixels (ids 1..P, opaque surfaces) are kept as rendered.
+
+    Args:
+        part: (H, W) uint8 part index (modified). depth: (H, W) float32 planar depth, metres (modified).
+        K: (3, 3) pinhole camera matrix of these passes. centre_cam_m: (3,) Earth centre, camera frame.
+        radius_m: Earth radius, metres.
+    """
+    H, W = part.shape
+    c = np.asarray(centre_cam_m, dtype=np.float64)
+    u, v = np.meshgrid(np.arange(W, dtype=np.float64), np.arange(H, dtype=np.float64))
+    x = (u - K[0, 2]) / K[0, 0]
+    y = (v - K[1, 2]) / K[1, 1]
+    inv = 1.0 / np.sqrt(x * x + y * y + 1.0)  # ray d = (x, y, 1) * inv
+    dc = (x * c[0] + y * c[1] + c[2]) * inv  # d . c
+    disc = dc * dc - (c @ c - radius_m * radius_m)
+    hit = (disc >= 0.0) & (dc > 0.0)
+    t = dc - np.sqrt(np.where(hit, disc, 0.0))  # distance along the ray to the near intersection
+    free = (part == BACKGROUND_PART) | (part == EARTH_PART)
+    earth = free & hit & (t > 0)
+    part[free] = BACKGROUND_PART
+    part[earth] = EARTH_PART
+    depth[free] = np.inf
+    depth[earth] = (t * inv)[earth].astype(np.float32)  # planar depth = t * d_z

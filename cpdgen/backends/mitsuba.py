@@ -75,6 +75,7 @@ from . import BackendUnavailable
 from .distort import distort_image, has_distortion, pinhole_canvas
 from .geometry import box_uv as _box_uv
 from .geometry import frame_from_z as _frame_from_z
+from .geometry import label_earth
 from .geometry import mat4 as _mat4
 
 if TYPE_CHECKING:
@@ -606,7 +607,7 @@ class MitsubaBackend:
         Returns:
             :class:`RenderResult`: colour (H, W, 3) float32 linear Rec.709 (radiance, W/m^2/sr per unit of the sun's
             luminance-normalised colour, as the Blender backend), part_index (H, W) uint8 (exact first hit of the
-            pixel-centre ray: 0 background, 1..P parts in asset order, 255 Earth / clouds), planar depth (H, W)
+            pixel-centre ray: 0 background, 1..P parts in asset order, 255 the solid Earth), planar depth (H, W)
             float32 metres (camera z; inf on background), ``render_seconds`` (colour + label renders) and info
             (``variant``, ``mitsuba_version``, ``samples``, ``device``, ``warp``, ``color_seconds``,
             ``label_seconds`` ...).
@@ -650,6 +651,8 @@ class MitsubaBackend:
             self._warn_once("sid", "Mitsuba returned unknown shape ids %s: labelled background", np.unique(sid[~known]))
         part = np.where(known, st.lut[np.clip(sid, 0, len(st.lut) - 1)], 0).astype(np.uint8)
         depth = np.where(part != 0, z, np.inf).astype(np.float32)
+        if spec.earth is not None and with_earth:
+            label_earth(part, depth, Kr, spec.earth.centre_cam_m, spec.earth.radius_m)  # the solid Earth, exactly
         if warp:
             color = distort_image(color, K, dist, cv2.INTER_LINEAR, (W, H), Kr, 0.0)
             part = distort_image(part, K, dist, cv2.INTER_NEAREST, (W, H), Kr, 0.0)
