@@ -46,7 +46,7 @@ TINY = [
 ]
 
 
-def run(workers: int, frames: int, shards: int, extra: list[str]) -> dict:
+def run(workers: int, frames: int, shards: int, extra: list[str], per_process: int = 50) -> dict:
     out = Path(tempfile.mkdtemp(prefix="cpdgen-scaling-"))
     try:
         over = [f"dataset.frames={frames}", "dataset.splits={train: 1.0}", *extra]
@@ -75,8 +75,9 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=8)
     ap.add_argument("--write-docs", action="store_true")
     args = ap.parse_args()
-    one = run(1, args.frames, 2, BIG)
-    two = run(2, args.frames, 2, BIG)
+    per = max(1, args.frames // 8)  # 8 render processes in all: Ray balances them over the workers
+    one = run(1, args.frames, 2, BIG, per)
+    two = run(2, args.frames, 2, BIG, per)
     eff = two["fps"] / (2 * one["fps"])
     ov = run(2, 8, 8, TINY)
     per_shard = (ov["wall_s"] * 2 - ov["render_s"]) / ov["shards"]  # 2 workers in parallel
@@ -90,7 +91,8 @@ def main() -> None:
                 for r in (one, two)
             ),
             "",
-            f"Scaling efficiency, 2 workers vs 2 x 1 worker: **{eff:.2f}** (goal >= 0.9).",
+            f"Scaling efficiency, 2 workers vs 2 x 1 worker: **{eff:.2f}** (goal >= 0.9); 2 shards, each cut into "
+            f"render processes of {per} frames that Ray schedules dynamically.",
             "",
             f"Overhead per shard (8 shards of one 64x40 1-spp frame, 2 workers): **{per_shard:.2f} s** "
             "(process start, Blender scene build, Ray scheduling).",

@@ -214,7 +214,7 @@ def launch_ray(
     progress: bool = True,
     env: dict[str, str] | None = None,
 ) -> dict[str, Any]:
-    """Render a dataset as Ray tasks (one shard each, each in its own Blender process), then merge.
+    """Render a dataset as Ray tasks (one per render process: chunks of a shard, each its own Blender), then merge.
 
     Args:
         config, out: as ``cpdgen render`` (``out`` on a filesystem every node sees).
@@ -251,11 +251,15 @@ def launch_ray(
         if gpus_per_task is None:
             gpus_per_task = 1.0 if ray.cluster_resources().get("GPU", 0) >= 1 else 0.0
         task = ray.remote(num_cpus=1, num_gpus=gpus_per_task, max_retries=attempts)(_run_shard_process)
+        # One task per render process: a shard is cut into chunks of at most frames_per_process frames and every
+        # chunk is its own task, so Ray balances the load dynamically (Earth frames cost several times more than
+        # frames against black space) and a process never outlives its chunk.
         refs = {}
         for i in range(shards):
-            fr = parse_shard(f"{i}/{shards}", cfg.dataset.frames)
-            if len(fr):
-                refs[task.remote(config, out, fr, list(overrides), frames_per_process, attempts, env or {})] = i
+            for chunk in _chunks(parse_shard(f"{i}/{shards}", cfg.dataset.frames), frames_per_process):
+                if len(chunk):
+                    ref = task.remote(config, out, chunk, list(overrides), frames_per_process, attempts, env or {})
+                    refs[ref] = i
         results = _wait_with_progress(ray, refs, Path(out), cfg, progress)
     finally:
         if started_here:
