@@ -233,9 +233,7 @@ def compare_renders(
     # both silhouettes for a legitimate reason: the tip of a panel seen edge-on covers no pixel centre.)
     agree = out["keypoints_agree"]
     if th["keypoint_fraction_min"] is not None and agree is not None and agree < th["keypoint_fraction_min"]:
-        fails.append(
-            f"the renders agree on {agree:.1%} of the in-frame keypoints < {th['keypoint_fraction_min']:.0%}"
-        )
+        fails.append(f"the renders agree on {agree:.1%} of the in-frame keypoints < {th['keypoint_fraction_min']:.0%}")
     for key in ("radiance_ratio_target", "radiance_ratio_earth"):
         rng = th[key]
         if rng is not None and out[key] is not None and not (rng[0] <= out[key] <= rng[1]):

@@ -385,3 +385,22 @@ class TestCosmo:
             rss.append(rss_mb())
         grown = float(np.median(rss[-6:]) - np.median(rss[:6]))
         assert grown < 10.0, f"RSS grew by {grown:.1f} MB over 25 frames: {np.round(rss)}"
+
+
+def test_llvm_variant_is_not_started_beside_tensorflow():
+    """TensorFlow loaded first + drjit's LLVM backend = segfault (measured): the backend falls back to scalar_rgb.
+    Run in a subprocess so that this process keeps its own state."""
+    require("mitsuba", "mitsuba (pip install 'cpdgen[mitsuba]')")
+    if importlib.util.find_spec("tensorflow") is None:
+        pytest.skip("tensorflow is not installed: nothing to guard against")
+    code = (
+        "import tensorflow, logging\n"
+        "logging.basicConfig(level=logging.WARNING)\n"
+        "from cpdgen.backends.mitsuba import _import_mitsuba, find_libllvm\n"
+        "mi, dr, v = _import_mitsuba('llvm_ad_rgb', find_libllvm())\n"
+        "print('VARIANT', v)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "VARIANT scalar_rgb" in out.stdout
+    assert "TensorFlow is already loaded" in out.stderr

@@ -3,12 +3,15 @@ LiteRT int8 inference and the Edge TPU report (which must find no CPU fallback).
 
 from __future__ import annotations
 
+import importlib.util
 import json
 
 import pytest
 
-pytest.importorskip("tensorflow")
-pytest.importorskip("ai_edge_litert")
+# A find_spec check, not an import: TensorFlow must not load while pytest collects (drjit's LLVM backend, used by
+# the Mitsuba tests, crashes when TensorFlow was loaded first).
+if importlib.util.find_spec("tensorflow") is None or importlib.util.find_spec("ai_edge_litert") is None:
+    pytest.skip("tensorflow / ai-edge-litert are not installed (pip install 'cpdgen[net]')", allow_module_level=True)
 
 from analytic_backend import AnalyticBackend  # noqa: E402
 

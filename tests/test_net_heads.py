@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+import importlib.util
+
 import pytest
 
-pytest.importorskip("tensorflow")
-pytest.importorskip("ai_edge_litert")
+# A find_spec check, not an import: TensorFlow must not load while pytest collects (drjit's LLVM backend, used by
+# the Mitsuba tests, crashes when TensorFlow was loaded first).
+if importlib.util.find_spec("tensorflow") is None or importlib.util.find_spec("ai_edge_litert") is None:
+    pytest.skip("tensorflow / ai-edge-litert are not installed (pip install 'cpdgen[net]')", allow_module_level=True)
 
 from cpdgen.net.efficientnet_lite import VARIANTS, count_params  # noqa: E402
 from cpdgen.net.regressor import build_regressor, head_kernel  # noqa: E402

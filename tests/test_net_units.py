@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+import importlib.util
+
 import numpy as np
 import pytest
 
-pytest.importorskip("tensorflow")
-pytest.importorskip("ai_edge_litert")
+# A find_spec check, not an import: TensorFlow must not load while pytest collects (drjit's LLVM backend, used by
+# the Mitsuba tests, crashes when TensorFlow was loaded first).
+if importlib.util.find_spec("tensorflow") is None or importlib.util.find_spec("ai_edge_litert") is None:
+    pytest.skip("tensorflow / ai-edge-litert are not installed (pip install 'cpdgen[net]')", allow_module_level=True)
 
 import cv2  # noqa: E402
 

@@ -61,6 +61,7 @@ import math
 import os
 import shutil
 import subprocess
+import sys
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -176,6 +177,18 @@ def _import_mitsuba(variant: str, lib: str | None) -> tuple[Any, Any, str]:
         raise BackendUnavailable(
             f"the 'mitsuba' backend needs the Python module 'mitsuba', which is not installed: {INSTALL_HINT}"
         )
+    if "tensorflow" in sys.modules and "drjit" not in sys.modules:
+        # Measured (tensorflow 2.21, drjit 1.5.0, Debian LLVM 19 or 15): once TensorFlow is loaded, `import drjit`
+        # segfaults while it loads libLLVM (the other order works). Keep drjit's LLVM backend off and render with
+        # the scalar variant.
+        if variant != "scalar_rgb":
+            log.warning(
+                "Mitsuba: TensorFlow is already loaded in this process, and drjit's LLVM backend crashes beside "
+                "it: using scalar_rgb (render before importing TensorFlow, or in another process, for %s)",
+                variant,
+            )
+        variant = "scalar_rgb"
+        os.environ["DRJIT_LIBLLVM_PATH"] = "/nonexistent/cpdgen-llvm-disabled-beside-tensorflow"
     if variant == "llvm_ad_rgb" and lib and "DRJIT_LIBLLVM_PATH" not in os.environ:
         os.environ["DRJIT_LIBLLVM_PATH"] = lib  # read by drjit when its LLVM backend starts
     try:
