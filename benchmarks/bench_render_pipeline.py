@@ -71,7 +71,7 @@ def main() -> None:
     if args.quick:
         big, n_big, label = ["camera.width=960", "camera.height=600", "camera.pixel_pitch_um=11.72"], 3, "960x600"
     else:
-        big, n_big, label = ["camera.preset=speed"], 2, "1920x1200"
+        big, n_big, label = ["camera.width=1920", "camera.height=1200", "camera.pixel_pitch_um=5.86"], 2, "1920x1200"
     e_big, _ = run([*big, "render.samples=16", *earth_frames()], n_big)
     ratios = [e["frame_wall_seconds"] / e["render_seconds"] for e in e_big]
     big_render_s = statistics.mean(e["render_seconds"] for e in e_big)
