@@ -27,6 +27,7 @@ from __future__ import annotations
 import argparse
 import logging
 import math
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -425,7 +426,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     radii = build_assets(args.out, textures=not args.no_textures)
     for name, r in radii.items():
-        print(f"{name}: {Path(args.out) / name / (name + '.glb')}  true bounding radius {r:.4f} m")  # noqa: T201
+        sys.stdout.write(f"{name}: {Path(args.out) / name / (name + '.glb')}  true bounding radius {r:.4f} m\n")
     return 0
 
 

@@ -81,3 +81,25 @@ def write_asset(folder, parts, keypoint_part):
     }
     (folder / "asset.yaml").write_text(yaml.safe_dump(data))
     return load_asset(str(folder / "asset.yaml"))
+
+
+def sphere_image_centroid(K, centre, radius, ss=8):
+    """Centroid (u, v) of the exact image of a sphere (supersampled ray casting, OpenCV pixel centres)."""
+    c = np.asarray(centre, dtype=np.float64)
+    uv = K @ c / c[2]
+    rad_px = K[0, 0] * radius / c[2] * 1.6 + 3
+    offs = (np.arange(ss) + 0.5) / ss - 0.5
+    uu = (np.arange(int(uv[0] - rad_px), int(uv[0] + rad_px) + 1)[:, None] + offs[None]).ravel()
+    vv = (np.arange(int(uv[1] - rad_px), int(uv[1] + rad_px) + 1)[:, None] + offs[None]).ravel()
+    U, V = np.meshgrid(uu, vv)
+    d = np.stack([(U - K[0, 2]) / K[0, 0], (V - K[1, 2]) / K[1, 1], np.ones_like(U)], axis=-1)
+    d /= np.linalg.norm(d, axis=-1, keepdims=True)
+    hit = (d @ c) ** 2 - (c @ c - radius**2) > 0
+    return np.array([U[hit].mean(), V[hit].mean()])
+
+
+def weighted_centroid(img):
+    """Intensity-weighted centroid (u, v) of an (H, W, 3) image, OpenCV pixel centres."""
+    g = img.sum(axis=-1)
+    vv, uu = np.mgrid[: g.shape[0], : g.shape[1]]
+    return np.array([(g * uu).sum(), (g * vv).sum()]) / g.sum()

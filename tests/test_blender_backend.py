@@ -13,7 +13,7 @@ import os
 import cv2
 import numpy as np
 import pytest
-from render_specs import F_PX, R_EARTH, H, K_of, W, make_spec, write_asset
+from render_specs import F_PX, R_EARTH, H, K_of, W, make_spec, sphere_image_centroid, weighted_centroid, write_asset
 from scipy.spatial.transform import Rotation
 
 from cpdgen.backends import BackendUnavailable, create_backend
@@ -159,29 +159,6 @@ def calib_backend(tmp_path_factory):
     be.close()
 
 
-def sphere_image_centroid(K, centre, radius, width, height, ss=8):
-    """Centroid (u, v) of the exact image of a sphere (supersampled ray casting, OpenCV pixel centres)."""
-    c = np.asarray(centre, dtype=np.float64)
-    uv = K @ c / c[2]
-    rad_px = K[0, 0] * radius / c[2] * 1.6 + 3
-    u0, u1 = int(uv[0] - rad_px), int(uv[0] + rad_px) + 1
-    v0, v1 = int(uv[1] - rad_px), int(uv[1] + rad_px) + 1
-    offs = (np.arange(ss) + 0.5) / ss - 0.5
-    uu = (np.arange(u0, u1)[:, None] + offs[None]).ravel()
-    vv = (np.arange(v0, v1)[:, None] + offs[None]).ravel()
-    U, V = np.meshgrid(uu, vv)
-    d = np.stack([(U - K[0, 2]) / K[0, 0], (V - K[1, 2]) / K[1, 1], np.ones_like(U)], axis=-1)
-    d /= np.linalg.norm(d, axis=-1, keepdims=True)
-    hit = (d @ c) ** 2 - (c @ c - radius**2) > 0
-    return np.array([U[hit].mean(), V[hit].mean()])
-
-
-def weighted_centroid(img):
-    g = img.sum(axis=-1)
-    vv, uu = np.mgrid[: g.shape[0], : g.shape[1]]
-    return np.array([(g * uu).sum(), (g * vv).sum()]) / g.sum()
-
-
 @pytest.mark.render
 @needs_bpy
 class TestCameraConventions:
@@ -199,7 +176,7 @@ class TestCameraConventions:
         r = calib_backend.render(spec)
         assert r.color.shape == (H, W, 3) and r.color.dtype == np.float32
         got = weighted_centroid(r.color)
-        want = sphere_image_centroid(K, centre, 0.5, W, H)
+        want = sphere_image_centroid(K, centre, 0.5)
         assert np.linalg.norm(got - want) < 0.25, (got, want)
         # the exact ids (first sample) agree too, to about a tenth of a pixel
         vv, uu = np.nonzero(r.part_index == 1)

@@ -16,7 +16,18 @@ import sys
 import cv2
 import numpy as np
 import pytest
-from render_specs import F_PX, R_EARTH, H, K_of, W, make_spec, require, write_asset
+from render_specs import (
+    F_PX,
+    R_EARTH,
+    H,
+    K_of,
+    W,
+    make_spec,
+    require,
+    sphere_image_centroid,
+    weighted_centroid,
+    write_asset,
+)
 from scipy.spatial.transform import Rotation
 
 from cpdgen.backends import BackendUnavailable, create_backend
@@ -34,27 +45,6 @@ def _variants() -> list[str]:
 
 
 VARIANTS = _variants()
-
-
-def sphere_image_centroid(K, centre, radius, ss=8):
-    """Centroid (u, v) of the exact image of a sphere (supersampled ray casting, OpenCV pixel centres)."""
-    c = np.asarray(centre, dtype=np.float64)
-    uv = K @ c / c[2]
-    rad_px = K[0, 0] * radius / c[2] * 1.6 + 3
-    offs = (np.arange(ss) + 0.5) / ss - 0.5
-    uu = (np.arange(int(uv[0] - rad_px), int(uv[0] + rad_px) + 1)[:, None] + offs[None]).ravel()
-    vv = (np.arange(int(uv[1] - rad_px), int(uv[1] + rad_px) + 1)[:, None] + offs[None]).ravel()
-    U, V = np.meshgrid(uu, vv)
-    d = np.stack([(U - K[0, 2]) / K[0, 0], (V - K[1, 2]) / K[1, 1], np.ones_like(U)], axis=-1)
-    d /= np.linalg.norm(d, axis=-1, keepdims=True)
-    hit = (d @ c) ** 2 - (c @ c - radius**2) > 0
-    return np.array([U[hit].mean(), V[hit].mean()])
-
-
-def weighted_centroid(img):
-    g = img.sum(axis=-1)
-    vv, uu = np.mgrid[: g.shape[0], : g.shape[1]]
-    return np.array([(g * uu).sum(), (g * vv).sum()]) / g.sum()
 
 
 def mask_centroid(m):

@@ -56,13 +56,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import cv2
 import numpy as np
 
 from ..conventions import blender_camera_matrix_world
 from ..frame import BACKGROUND_PART, EARTH_PART, FrameSpec, RenderResult
 from . import BackendUnavailable
-from .distort import distort_image, has_distortion, pinhole_canvas
+from .distort import render_canvas, warp_passes
 from .geometry import box_uv as _box_uv
 from .geometry import frame_from_z as _frame_from_z
 from .geometry import label_earth, sun_tracking_angle
@@ -628,13 +627,7 @@ class BlenderBackend:
         W, H = int(spec.width), int(spec.height)
         K = np.asarray(spec.K, dtype=np.float64)
         dist = np.asarray(spec.dist_coeffs, dtype=np.float64)
-        # Blender 5 cannot write a multilayer EXR with non-square pixels ("Conflicting attributes ...
-        # pixelAspectRatio"), so fx != fy (and distortion) render a square-pixel pinhole source that is warped.
-        warp = has_distortion(dist) or abs(K[0, 0] - K[1, 1]) > 1e-9 * K[0, 0] or abs(K[0, 1]) > 0
-        if warp:
-            Kr, Wr, Hr = pinhole_canvas(K, dist, W, H, square_pixels=True)
-        else:
-            Kr, Wr, Hr = K, W, H
+        warp, Kr, Wr, Hr = render_canvas(K, dist, W, H)
         self._setup_camera(Kr, Wr, Hr)
         # The sampling seed must follow the frame, whatever was rendered before in this process. With persistent
         # data Cycles keeps the integrator seed of the first render (measured with bpy 5.0.1: a frame rendered
@@ -680,9 +673,7 @@ class BlenderBackend:
         if spec.earth is not None:
             label_earth(part, depth, Kr, spec.earth.centre_cam_m, spec.earth.radius_m)
         if warp:
-            color = distort_image(color, K, dist, cv2.INTER_LINEAR, (W, H), Kr, 0.0)
-            part = distort_image(part, K, dist, cv2.INTER_NEAREST, (W, H), Kr, 0.0)
-            depth = distort_image(depth, K, dist, cv2.INTER_NEAREST, (W, H), Kr, np.inf)
+            color, part, depth = warp_passes(color, part, depth, K, dist, W, H, Kr)
         rc = self.render_config
         info: dict[str, Any] = {
             "bpy_version": bpy.app.version_string,

@@ -21,7 +21,7 @@ import math
 import cv2
 import numpy as np
 
-__all__ = ["distort_image", "distortion_maps", "has_distortion", "pinhole_canvas"]
+__all__ = ["distort_image", "distortion_maps", "has_distortion", "pinhole_canvas", "render_canvas", "warp_passes"]
 
 
 def has_distortion(dist_coeffs: np.ndarray | None) -> bool:
@@ -143,3 +143,38 @@ def distort_image(
     if img.ndim == 3 and out.ndim == 2:  # cv2 drops a trailing channel of size 1
         out = out[..., None]
     return out
+
+
+def render_canvas(K: np.ndarray, dist: np.ndarray, width: int, height: int) -> tuple[bool, np.ndarray, int, int]:
+    """What a backend renders for a camera: ``(warp, K_render, W_render, H_render)``.
+
+    Renderers draw square-pixel pinholes (Blender 5 cannot even write a multilayer EXR with non-square pixels), so
+    a camera with distortion, ``fx != fy`` or skew is rendered on a square-pixel pinhole canvas and warped after
+    (:func:`warp_passes`); any other camera is rendered as it is (``warp`` False).
+    """
+    K = np.asarray(K, dtype=np.float64)
+    dist = np.asarray(dist, dtype=np.float64)
+    warp = has_distortion(dist) or abs(K[0, 0] - K[1, 1]) > 1e-9 * K[0, 0] or abs(K[0, 1]) > 0
+    if not warp:
+        return False, K, int(width), int(height)
+    Kr, Wr, Hr = pinhole_canvas(K, dist, width, height, square_pixels=True)
+    return True, Kr, Wr, Hr
+
+
+def warp_passes(
+    color: np.ndarray,
+    part: np.ndarray,
+    depth: np.ndarray,
+    K: np.ndarray,
+    dist: np.ndarray,
+    width: int,
+    height: int,
+    K_render: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Warp the passes of a :func:`render_canvas` render to the camera: colour bilinear, ids and depth nearest."""
+    size = (int(width), int(height))
+    return (
+        distort_image(color, K, dist, cv2.INTER_LINEAR, size, K_render, 0.0),
+        distort_image(part, K, dist, cv2.INTER_NEAREST, size, K_render, 0.0),
+        distort_image(depth, K, dist, cv2.INTER_NEAREST, size, K_render, np.inf),
+    )

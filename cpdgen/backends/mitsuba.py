@@ -68,12 +68,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import cv2
 import numpy as np
 
 from ..frame import EARTH_PART, FrameSpec, RenderResult
 from . import BackendUnavailable
-from .distort import distort_image, has_distortion, pinhole_canvas
+from .distort import render_canvas, warp_passes
 from .geometry import box_uv as _box_uv
 from .geometry import frame_from_z as _frame_from_z
 from .geometry import label_earth
@@ -633,11 +632,7 @@ class MitsubaBackend:
         W, H = int(spec.width), int(spec.height)
         K = np.asarray(spec.K, dtype=np.float64)
         dist = np.asarray(spec.dist_coeffs, dtype=np.float64)
-        warp = has_distortion(dist) or abs(K[0, 0] - K[1, 1]) > 1e-9 * K[0, 0] or abs(K[0, 1]) > 0
-        if warp:
-            Kr, Wr, Hr = pinhole_canvas(K, dist, W, H, square_pixels=True)
-        else:
-            Kr, Wr, Hr = K, W, H
+        warp, Kr, Wr, Hr = render_canvas(K, dist, W, H)
         with_earth = spec.earth is not None and bool(self.scene_meta.earth)
         if spec.earth is not None and not self.scene_meta.earth:
             self._warn_once("earth", "frame has an Earth but scene %r has none: not rendered", self.scene_meta.name)
@@ -667,9 +662,7 @@ class MitsubaBackend:
         if spec.earth is not None and with_earth:
             label_earth(part, depth, Kr, spec.earth.centre_cam_m, spec.earth.radius_m)  # the solid Earth, exactly
         if warp:
-            color = distort_image(color, K, dist, cv2.INTER_LINEAR, (W, H), Kr, 0.0)
-            part = distort_image(part, K, dist, cv2.INTER_NEAREST, (W, H), Kr, 0.0)
-            depth = distort_image(depth, K, dist, cv2.INTER_NEAREST, (W, H), Kr, np.inf)
+            color, part, depth = warp_passes(color, part, depth, K, dist, W, H, Kr)
         info: dict[str, Any] = {
             "mitsuba_version": mi.__version__,
             "drjit_version": self._dr.__version__,
