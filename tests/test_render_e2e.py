@@ -108,3 +108,16 @@ def test_killed_shard_resumes_to_identical_labels(root, rendered, tmp_path):
         a = cv2.imread(str(out / "synthetic/images" / name), cv2.IMREAD_UNCHANGED)
         b = cv2.imread(str(rendered / "synthetic/images" / name), cv2.IMREAD_UNCHANGED)
         np.testing.assert_array_equal(a, b)
+
+
+def test_render_with_mitsuba_end_to_end(root, tmp_path):
+    """`cpdgen render --backend mitsuba` goes through the same pipeline, and its labels match its pixels."""
+    require("mitsuba", "mitsuba (pip install 'cpdgen[mitsuba]')")
+    out = tmp_path / "mi"
+    r = _render(root, out, extra=("render.backend=mitsuba",))
+    assert "6 rendered" in r.stdout, r.stderr[-2000:]
+    rep = verify_dataset(out)
+    assert rep.ok, rep.table()
+    assert rep.checks["silhouette"].value > 0.95
+    rec = json.loads((out / "synthetic/metadata.jsonl").read_text().splitlines()[0])
+    assert rec["render"]["backend"] == "mitsuba" and rec["render"]["variant"] in ("scalar_rgb", "llvm_ad_rgb")

@@ -1,0 +1,81 @@
+"""One contract, every backend: the same FrameSpec gives a RenderResult of the documented shapes, dtypes and
+conventions, with the exact target mask of the mesh projected from the spec. Missing backends skip visibly (and
+fail under CPDGEN_REQUIRE_BACKENDS=1)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from render_specs import K_of, make_spec, require
+from scipy.spatial.transform import Rotation
+
+from cpdgen.assets import load_asset
+from cpdgen.backends import BACKENDS, create_backend
+from cpdgen.config import RenderConfig
+from cpdgen.frame import BACKGROUND_PART, EARTH_PART, EarthSpec, RenderResult
+from cpdgen.mesh import load_part_meshes
+from cpdgen.pixel_labels import analytic_render
+from cpdgen.sampling import sun_tracking_angles
+from cpdgen.scenes import load_scene
+
+pytestmark = pytest.mark.render
+
+
+def _spec():
+    asset = load_asset("cosmo")
+    R = Rotation.from_euler("xyz", [30, -20, 50], degrees=True).as_matrix()
+    t = np.array([0.5, -0.3, 40.0])
+    sun = np.array([0.2, -0.6, -0.77])
+    sun /= np.linalg.norm(sun)
+    axes, _, normals = asset.hinge_arrays()
+    ang = sun_tracking_angles((R.T @ sun)[None], axes, normals)[0]
+    nadir = np.array([0.0, 0.6, 0.8])  # Earth behind and below the target
+    R_e = 6371e3
+    earth = EarthSpec(
+        centre_cam_m=t + nadir * (R_e + 620e3),
+        R_cam_from_earth=np.eye(3),
+        radius_m=R_e,
+        cloud_rotation_rad=0.0,
+        in_view=True,
+    )
+    spec = make_spec(
+        R=R,
+        t=t,
+        sun=sun,
+        K=K_of(fx=400.0, fy=400.0),
+        earth=earth,
+        panel_angles={p.name: float(a) for p, a in zip(asset.hinged_parts, ang)},
+        index=5,
+    )
+    return asset, spec
+
+
+@pytest.mark.parametrize("name", sorted(BACKENDS))
+def test_backend_contract(name):
+    require(BACKENDS[name][2], f"the {name} backend's renderer")
+    asset, spec = _spec()
+    with create_backend(
+        name, render=RenderConfig(samples=2, quality="draft"), asset=asset, scene=load_scene("earth_orbit")
+    ) as be:
+        r = be.render(spec)
+    assert isinstance(r, RenderResult) and r.backend == name
+    H, W = spec.height, spec.width
+    assert r.color.shape == (H, W, 3) and r.color.dtype == np.float32 and np.isfinite(r.color).all()
+    assert r.part_index.shape == (H, W) and r.part_index.dtype == np.uint8
+    assert r.depth.shape == (H, W) and r.depth.dtype == np.float32
+    assert r.part_names == tuple(p.name for p in asset.parts)
+    ids = set(np.unique(r.part_index).tolist())
+    assert ids <= {BACKGROUND_PART, EARTH_PART, *range(1, len(asset.parts) + 1)}
+    assert EARTH_PART in ids  # the Earth fills the background of this view
+    assert np.isinf(r.depth[r.part_index == BACKGROUND_PART]).all()
+    assert np.isfinite(r.depth[r.part_index != BACKGROUND_PART]).all()
+    assert r.render_seconds > 0 and r.color[r.target_mask()].mean() > 0
+    # exact first-hit labels and planar depth: equal to the mesh projected from the spec
+    pid, depth = analytic_render(
+        asset, load_part_meshes(asset), spec.panel_angles_rad, spec.R_cam_from_body, spec.t_cam_body_m, spec.K, W, H
+    )
+    m, ref = r.target_mask(), pid > 0
+    iou = (m & ref).sum() / (m | ref).sum()
+    assert iou > 0.99, iou
+    both = m & ref
+    np.testing.assert_allclose(r.depth[both], depth[both], rtol=2e-3)
