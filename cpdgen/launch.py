@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from .labels import DatasetLayout, image_filename
-from .pipeline import load_dataset_config, parse_shard, record_is_done
+from .pipeline import load_dataset_config, parse_shard
 
 __all__ = ["ShardStatus", "dataset_status", "launch_ray", "render_command", "slurm_script"]
 
@@ -297,15 +297,3 @@ def _wait_with_progress(ray: Any, refs: dict[Any, int], out: Path, cfg: Any, pro
     if bar is not None:
         bar.close()
     return results
-
-
-def frames_done(root: str | Path) -> list[int]:
-    """Indices of the complete frames of a dataset (records with matching checksums)."""
-    root = Path(root)
-    cfg = load_dataset_config(root)
-    layout = DatasetLayout.from_config(root, cfg)
-    return [
-        k
-        for k in range(cfg.dataset.frames)
-        if record_is_done(layout, layout.record_path(image_filename(k, cfg.output.image_format)))
-    ]

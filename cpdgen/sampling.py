@@ -29,7 +29,7 @@ from scipy.special import ndtr, ndtri
 from .assets import AssetMeta
 from .camera import CameraModel, tight_box, transform_points
 from .config import Config
-from .conventions import quat_from_rotation
+from .conventions import image_bounds, quat_from_rotation
 from .rng import frame_seeds, uniforms
 from .scenes import load_scene
 
@@ -123,6 +123,15 @@ def _rotate_about(axes: np.ndarray, angles: np.ndarray, v: np.ndarray) -> np.nda
     return vv * c + np.cross(a, vv) * s + a * np.sum(a * vv, axis=-1, keepdims=True) * (1.0 - c)
 
 
+def _frustum_planes(camera: CameraModel, margin_px: float) -> np.ndarray:
+    """(4, 3) unit inward normals of the pinhole frustum's side planes (through the camera centre) for the image
+    extent shrunk by ``margin_px`` (OpenCV pixel convention)."""
+    u0, u1, v0, v1 = image_bounds(camera.width, camera.height, margin_px)
+    fx, fy, cx, cy = camera.fx, camera.fy, camera.cx, camera.cy
+    planes = np.array([[fx, 0, cx - u0], [-fx, 0, u1 - cx], [0, fy, cy - v0], [0, -fy, v1 - cy]], dtype=np.float64)
+    return planes / np.linalg.norm(planes, axis=1, keepdims=True)
+
+
 # ---------------------------------------------------------------------------------------------- result
 @dataclass
 class PoseBatch:
@@ -194,12 +203,9 @@ class PoseSampler:
         self.asset = asset
         self.has_earth = load_scene(cfg.scene.name).earth
         self.axes, self.origins, self.normals = asset.hinge_arrays()
-        # Inward normals of the four frustum side planes (through the camera centre), margin applied.
-        m = cfg.pose.offset.margin_px
-        u0, u1, v0, v1 = -0.5 + m, camera.width - 0.5 - m, -0.5 + m, camera.height - 0.5 - m
-        fx, fy, cx, cy = camera.fx, camera.fy, camera.cx, camera.cy
-        planes = np.array([[fx, 0, cx - u0], [-fx, 0, u1 - cx], [0, fy, cy - v0], [0, -fy, v1 - cy]], dtype=np.float64)
-        self._frustum = planes / np.linalg.norm(planes, axis=1, keepdims=True)
+        # Inward normals of the four frustum side planes, with the in-frame margin and without it (Earth test).
+        self._frustum = _frustum_planes(camera, cfg.pose.offset.margin_px)
+        self._frustum_full = _frustum_planes(camera, 0.0)
         corners_px = np.array(
             [
                 [-0.5, -0.5],
@@ -480,7 +486,7 @@ class PoseSampler:
         dist = np.linalg.norm(centre, axis=1)
         e = centre / dist[:, None]
         beta = np.arcsin(np.clip(radius_m / dist, 0.0, 1.0))
-        inside = np.all(np.sum(e[:, None, :] * self._frustum_noborder()[None], axis=-1) >= 0, axis=1)
+        inside = np.all(np.sum(e[:, None, :] * self._frustum_full[None], axis=-1) >= 0, axis=1)
         dmin = np.full(e.shape[0], np.inf)
         rays = self._corner_rays
         for i in range(4):
@@ -506,10 +512,3 @@ class PoseSampler:
         cosang = e[v, 0:1] * g[None, :, 0] + e[v, 1:2] * g[None, :, 1] + e[v, 2:3] * g[None, :, 2]
         frac[v] = np.mean(cosang >= np.cos(beta[v])[:, None], axis=1)
         return in_view, frac
-
-    def _frustum_noborder(self) -> np.ndarray:
-        cam = self.camera
-        u0, u1, v0, v1 = -0.5, cam.width - 0.5, -0.5, cam.height - 0.5
-        fx, fy, cx, cy = cam.fx, cam.fy, cam.cx, cam.cy
-        planes = np.array([[fx, 0, cx - u0], [-fx, 0, u1 - cx], [0, fy, cy - v0], [0, -fy, v1 - cy]], dtype=np.float64)
-        return planes / np.linalg.norm(planes, axis=1, keepdims=True)
