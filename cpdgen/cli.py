@@ -160,6 +160,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--batch-size", type=int, default=16)
     p.add_argument("--no-pretrained", action="store_true", help="backbone from scratch (no ImageNet weights)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--dn-epochs", type=int, help="DN epochs (default: --epochs)")
+    p.add_argument("--lr", type=float, default=3e-3, help="RN peak learning rate (default 3e-3, the paper's)")
+    p.add_argument(
+        "--warmup-epochs",
+        type=float,
+        default=10.0,
+        help="linear warm-up before the cosine decay (default 10, the paper's; shortened on short runs)",
+    )
+    p.add_argument("--threads", type=int, help="TensorFlow intra-op threads (default: TensorFlow's choice)")
+    p.add_argument("--dn-input-size", type=int, default=320, help="DN input side (default 320, the paper's)")
+    p.add_argument("--rep-samples", type=int, default=100, help="int8 calibration images (default 100)")
 
     p = sub.add_parser("evaluate", help="score a trained pipeline (float and int8) on a split of a dataset")
     p.add_argument("data", help="dataset folder")
@@ -442,6 +453,9 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     except ImportError as exc:
         print(f"cpdgen validate: {exc}", file=sys.stderr)
         return EXIT_FAIL
+    # a run takes minutes to hours: show its progress (epochs, baselines, exports) without -v
+    net_log = logging.getLogger("cpdgen.net")
+    net_log.setLevel(min(net_log.getEffectiveLevel(), logging.INFO))
     res = run_validate(
         args.data,
         args.model,
@@ -453,6 +467,12 @@ def _cmd_validate(args: argparse.Namespace) -> int:
         batch_size=args.batch_size,
         pretrained=not args.no_pretrained,
         seed=args.seed,
+        dn_epochs=args.dn_epochs,
+        lr_peak=args.lr,
+        warmup_epochs=args.warmup_epochs,
+        threads=args.threads,
+        dn_input_size=args.dn_input_size,
+        rep_samples=args.rep_samples,
     )
     out = Path(res["out_dir"])
     for md in sorted(out.glob("eval_*.md")) + [out / "edgetpu_report.md"]:

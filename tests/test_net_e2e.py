@@ -32,27 +32,25 @@ def dataset(root, tmp_path_factory):
 
 @pytest.mark.slow
 def test_tiny_end_to_end(dataset, tmp_path, capsys):
+    from cpdgen.cli import main
     from cpdgen.net.evaluate import run_evaluate
-    from cpdgen.net.validate import run_validate
 
     out = tmp_path / "run"
-    r = run_validate(
-        dataset,
-        "lite0",
-        1,
-        out_dir=out,
-        rn_input_size=96,
-        dn_input_size=128,
-        batch_size=8,
-        rep_samples=6,
-        pretrained=False,
-        threads=2,
-    )
+    # through the CLI, as a user runs it (tiny sizes; one epoch; no ImageNet weights)
+    argv = ["validate", str(dataset), "--epochs", "1", "--out", str(out), "--input-size", "96"]
+    argv += ["--dn-input-size", "128", "--batch-size", "8", "--rep-samples", "6", "--no-pretrained", "--threads", "2"]
+    assert main(argv) == 0
+    printed = capsys.readouterr().out
+    assert "# Evaluation on `validation`" in printed and "| tflite_int8 |" in printed and str(out) in printed
+    r = json.loads((out / "run.json").read_text())
     for f in ("run.json", "dn.weights.h5", "rn.weights.h5", "edgetpu_report.json", "edgetpu_report.md"):
         assert (out / f).is_file(), f
     for f in ("dn_float", "dn_int8", "rn_float", "rn_int8"):
         assert (out / f"{f}.tflite").is_file()
     assert r["rn_history"]["epochs_run"] == 1 and r["dn_history"]["epochs_run"] == 1
+    assert r["eval_split"] == r["monitor_split"] == "validation"  # no test split here
+    for base in ("untrained_gt_roi", "mean_shape_gt_roi"):  # the baselines a trained RN is compared with
+        assert r[base]["n"] == r["eval_images"] and "spec2019" in r[base]["pose"], base
     # Edge TPU readiness: everything maps except the float boundary
     for k in ("dn_int8", "rn_int8"):
         e = r["edgetpu"][k]
@@ -79,8 +77,6 @@ def test_tiny_end_to_end(dataset, tmp_path, capsys):
     assert (out / "eval_validation.md").read_text().startswith("# Evaluation")
 
     # the CLI prints the paper-shaped tables of the same run
-    from cpdgen.cli import main
-
     assert main(["evaluate", str(dataset), "--checkpoint", str(out), "--split", "validation"]) == 0
     printed = capsys.readouterr().out
     assert "# Evaluation on `validation`" in printed and "| tflite_int8 |" in printed

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib.util
 
+import numpy as np
 import pytest
 
 # A find_spec check, not an import: TensorFlow must not load while pytest collects (drjit's LLVM backend, used by
@@ -38,6 +39,7 @@ def test_head_shapes(variant):
     assert L["head4_conv"].kernel_size == (k, k) and L["head4_conv"].padding == "valid"
     assert L["head4_conv"].output_shape == (None, 1, 1, 22)
     assert L["head4_conv"].activation.__name__ == "linear"
+    assert np.allclose(L["head4_conv"].bias.numpy(), 0.5)  # outputs start at the crop centre
     assert not any("se_" in layer.name for layer in m.layers)
     backbone = count_params(m)["total"] - sum(
         count_params_layer(L[n]) for n in ("head1_conv", "head2_sepconv", "head3_conv", "head4_conv")

@@ -75,6 +75,28 @@ def test_roi_crop_round_trip_and_letterbox():
     assert D.box_iou(np.array([[0, 0, 2, 2]]), np.array([[1, 0, 3, 2]]))[0] == pytest.approx(1 / 3)
 
 
+def test_rn_labels_match_the_crops_labels():
+    rng = np.random.default_rng(3)
+    n, k = 5, 4
+    kp = rng.uniform([20, 10], [140, 90], size=(n, k, 2))
+    boxes = np.concatenate([kp.min(axis=1), kp.max(axis=1)], axis=1)
+    data = D.SplitData(
+        "train",
+        [f"f{i}" for i in range(n)],
+        rng.integers(0, 255, (n, 100, 160), dtype=np.uint8),
+        kp,
+        boxes,
+        np.tile([1.0, 0, 0, 0], (n, 1)),
+        np.tile([0, 0, 40.0], (n, 1)),
+        np.zeros((n, 0)),
+        np.zeros((n, k, 3)),
+    )
+    for expand in (True, False):
+        _, y, _ = D.rn_batch(data, np.arange(n), 64, expand_small=expand)
+        np.testing.assert_allclose(D.rn_labels(data, np.arange(n), 64, expand_small=expand), y, atol=1e-6)
+    assert D.rn_labels(data, np.arange(n), 64).shape == (n, 2 * k)
+
+
 def test_warmup_cosine_schedule():
     total, warm = 100, 10
     lr = [warmup_cosine(s, total, warm, 1e-4, 3e-3) for s in range(total)]

@@ -38,6 +38,7 @@ __all__ = [
     "warp",
     "to_input",
     "rn_batch",
+    "rn_labels",
     "dn_batch",
     "box_iou",
     "box_inside",
@@ -311,6 +312,18 @@ def rn_batch(
         ys.append(((apply_affine(M, data.keypoints[i]) + 0.5) / size).reshape(-1))
         Ms.append(M)
     return to_input(np.stack(xs)), np.asarray(ys, dtype=np.float32), np.stack(Ms)
+
+
+def rn_labels(
+    data: SplitData, idx: np.ndarray, size: int, enlarge: float = 1.15, expand_small: bool = True
+) -> np.ndarray:
+    """(len(idx), 2K) float32 normalised keypoints of the ground-truth ROIs (no augmentation), without cropping
+    any pixels: the labels :func:`rn_batch` returns when called with no ``rng``."""
+    ys = []
+    for i in idx:
+        M = roi_matrix(*roi_from_box(data.boxes[i], enlarge, size if expand_small else None), size)
+        ys.append(((apply_affine(M, data.keypoints[i]) + 0.5) / size).reshape(-1))
+    return np.asarray(ys, dtype=np.float32).reshape(len(ys), -1)
 
 
 def dn_batch(

@@ -13,7 +13,8 @@ Head (Table 1, exactly):
 
 The last convolution's kernel equals the feature map left by the backbone (ceil(S/32): 7 for 224, 8 for 240,
 9 for 260/280, 10 for 300), so its output is 1x1x2K, reshaped to (2K,) = (u0, v0, u1, v1, ...): keypoint
-coordinates in the ROI crop divided by the crop side (in [0, 1] inside the crop).
+coordinates in the ROI crop divided by the crop side (in [0, 1] inside the crop). Its bias starts at 0.5 (the
+crop centre).
 """
 
 from __future__ import annotations
@@ -76,7 +77,11 @@ def build_regressor(
     x = L.Conv2D(128, 1, padding="valid", activation="relu", name="head1_conv")(x)
     x = L.SeparableConv2D(128, 3, padding="same", activation="relu", name="head2_sepconv")(x)
     x = L.Conv2D(2 * n_keypoints, 1, padding="valid", name="head3_conv")(x)
-    x = L.Conv2D(2 * n_keypoints, k, padding="valid", name="head4_conv")(x)
+    # bias 0.5: outputs start at the crop centre (the normalised labels' middle) instead of its corner, which saves
+    # the first few hundred steps of a run; the weights keep Keras' default initialisation
+    x = L.Conv2D(2 * n_keypoints, k, padding="valid", name="head4_conv", bias_initializer=K.initializers.Constant(0.5))(
+        x
+    )
     out = L.Reshape((2 * n_keypoints,), name="keypoints")(x)
     model = K.Model(backbone.input, out, name=f"rn_{variant}_{size}")
     return model, info

@@ -1,7 +1,8 @@
 """``cpdgen validate``: train the reference pipeline on a generated dataset, export it, check it, score it.
 
 Steps (all results in ``out_dir``): load the train split and the evaluation split ('test' if present, else
-'validation'); score the untrained RN (E of an untrained network, the baseline that shows the pipeline learns);
+'validation'); score two baselines on ground-truth ROIs: the untrained RN, and the *mean shape* (every crop gets
+the training set's mean normalised keypoints: what a regressor that learned nothing from the pixels would output);
 train the DN and the RN; save their weights; export both to float and full-integer int8 TFLite (representative
 set drawn from the training images); run the Edge TPU readiness check on the int8 files; evaluate Keras float,
 TFLite float and TFLite int8 through the same host pipeline. Writes ``run.json``, ``dn.weights.h5``,
@@ -20,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from ._tf import set_threads, tf
-from .data import Augment, dn_batch, load_dataset_info, load_split, rn_batch
+from .data import Augment, dn_batch, load_dataset_info, load_split, rn_batch, rn_labels
 from .detector import DN_INPUT, build_detector
 from .edgetpu import check_edgetpu, write_report
 from .efficientnet_lite import VARIANTS, count_macs, count_params
@@ -107,6 +108,13 @@ def run_validate(
         raise ValueError(f"{root}: no {ev_split!r} split (have {info.splits})")
     train = load_split(info, "train", train_limit)
     evald = load_split(info, ev_split, eval_limit)
+    # per-epoch monitoring on the validation split when the evaluation uses the test split (no model selection
+    # happens either way: the last epoch is what is exported)
+    mon = (
+        load_split(info, "validation", eval_limit)
+        if ev_split != "validation" and "validation" in info.splits
+        else evald
+    )
     K = len(info.keypoint_names)
     rsz = int(rn_input_size or VARIANTS[model].input_size)
     log.info("%s: %d train, %d %s images, K=%d; RN %s at %d px", root, len(train), len(evald), ev_split, K, model, rsz)
@@ -115,6 +123,11 @@ def run_validate(
     dn = build_detector(dn_input_size)
     untrained = evaluate_rn_on_gt(evald, info, keras_fn(rn), rsz, enlarge)
     log.info("untrained RN on ground-truth ROIs: E %.4f", untrained["pose"]["spec2019"])
+    y_mean = rn_labels(train, np.arange(len(train)), rsz, enlarge).mean(axis=0)
+    mean_shape = evaluate_rn_on_gt(evald, info, lambda x: np.broadcast_to(y_mean, (len(x), y_mean.size)), rsz, enlarge)
+    log.info(
+        "mean-shape baseline on ground-truth ROIs: E %.4f, MAE %.4f", mean_shape["pose"]["spec2019"], mean_shape["mae"]
+    )
 
     budget = None if max_minutes is None else max_minutes * 60.0
     aug = augment or Augment()
@@ -131,7 +144,7 @@ def run_validate(
     dn_hist = train_detector(dn, train, dn_cfg, dn_input_size)
     rn_budget = None if budget is None else max(budget - (time.perf_counter() - t0), 0.1 * budget)
     rn_cfg = replace(dn_cfg, epochs=int(epochs), batch_size=int(batch_size), lr_peak=lr_peak, max_seconds=rn_budget)
-    rn_hist = train_regressor(rn, train, rn_cfg, rsz, val_data=evald)
+    rn_hist = train_regressor(rn, train, rn_cfg, rsz, val_data=mon)
     dn.save_weights(str(out / "dn.weights.h5"))
     rn.save_weights(str(out / "rn.weights.h5"))
 
@@ -175,6 +188,7 @@ def run_validate(
         "train_images": len(train),
         "eval_split": ev_split,
         "eval_images": len(evald),
+        "monitor_split": mon.split,
         "device": dev,
         "seed": seed,
         "pretrained": rn_info["pretrained"],
@@ -187,6 +201,7 @@ def run_validate(
         "exports": exports,
         "edgetpu": etpu,
         "untrained_gt_roi": untrained,
+        "mean_shape_gt_roi": mean_shape,
     }
     (out / "run.json").write_text(json.dumps(meta, indent=1, default=str))
     ev = run_evaluate(root, out, ev_split, backends=backends, threads=threads or 1, limit=eval_limit)
