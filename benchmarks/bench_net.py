@@ -4,6 +4,7 @@
     python benchmarks/bench_net.py complexity [--out F.json]     # params and MACs of lite0..lite4 (+ DN)
     python benchmarks/bench_net.py ab DATA [--epochs N] [--out F.json]   # ImageNet init vs scratch, same data
     python benchmarks/bench_net.py run RUN_DIR                   # accuracy / training-time tables of a validate run
+    python benchmarks/bench_net.py trainspeed [--variants ...]   # training seconds per image (DN, lite0..lite4)
 
 Results are printed as Markdown (with the machine) and optionally written as JSON; docs/network.md quotes them.
 """
@@ -95,6 +96,46 @@ def ab(data: str, epochs: int, variant: str, size: int | None, batch: int, threa
     return res
 
 
+def trainspeed(variants: list[str], batch: int, steps: int, threads: int) -> dict:
+    """Seconds per training step (Adam, MAE / CenterNet loss, batch ``batch``) after 2 warm-up steps, per model."""
+    from cpdgen.net._tf import keras, set_threads, tf
+    from cpdgen.net.detector import build_detector, detector_loss
+    from cpdgen.net.efficientnet_lite import VARIANTS
+    from cpdgen.net.regressor import build_regressor
+    from cpdgen.net.train import mae
+
+    set_threads(threads)
+    t = tf()
+    rng = np.random.default_rng(0)
+    res = {}
+    models = {"dn": lambda: (build_detector(320), 320, detector_loss, 5)}
+    for v in variants:
+        models[f"rn_{v}"] = lambda v=v: (build_regressor(v, 16, weights=None)[0], VARIANTS[v].input_size, mae, None)
+    for name, make in models.items():
+        m, s, loss_fn, ch = make()
+        opt = keras().optimizers.Adam(1e-3)
+        x = t.constant(rng.uniform(-1, 1, (batch, s, s, 3)).astype(np.float32))
+        out_shape = m.output_shape[1:]
+        y = t.constant(rng.uniform(0, 1, (batch, *out_shape)).astype(np.float32))
+
+        @t.function
+        def step(x, y, m=m, opt=opt, loss_fn=loss_fn):
+            with t.GradientTape() as tape:
+                loss = loss_fn(y, m(x, training=True))
+            g = tape.gradient(loss, m.trainable_variables)
+            opt.apply_gradients(zip(g, m.trainable_variables))
+            return loss
+
+        step(x, y)
+        step(x, y)
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            step(x, y)
+        sec = (time.perf_counter() - t0) / steps
+        res[name] = {"input": s, "batch": batch, "s_per_step": sec, "ms_per_image": 1e3 * sec / batch}
+    return res
+
+
 def run_tables(run_dir: str) -> str:
     r = json.loads((Path(run_dir) / "run.json").read_text())
     ev = r.get("evaluation", {})
@@ -114,6 +155,12 @@ def run_tables(run_dir: str) -> str:
         )
     u = r["untrained_gt_roi"]["pose"]["spec2019"]
     L += ["", f"Untrained RN (GT ROIs): E = {u:.4f}"]
+    if "mean_shape_gt_roi" in r:
+        ms = r["mean_shape_gt_roi"]
+        L.append(
+            f"Mean-shape baseline (GT ROIs): E = {ms['pose']['spec2019']:.4f}, MAE {ms['mae']:.4f}, "
+            f"kp err {ms['keypoint_px']['mean']:.1f} px"
+        )
     for n in ("dn", "rn"):
         h = r[f"{n}_history"]
         L.append(
@@ -143,6 +190,12 @@ def main() -> None:
     b.add_argument("--out")
     r = sub.add_parser("run")
     r.add_argument("run_dir")
+    ts = sub.add_parser("trainspeed")
+    ts.add_argument("--variants", default="lite0,lite1,lite2,lite3,lite4")
+    ts.add_argument("--batch", type=int, default=16)
+    ts.add_argument("--steps", type=int, default=5)
+    ts.add_argument("--threads", type=int, default=2)
+    ts.add_argument("--out")
     args = ap.parse_args()
     t0 = time.perf_counter()
     if args.cmd == "run":
@@ -159,6 +212,15 @@ def main() -> None:
                 f"| {k} | {v['float_ms_1t']:.2f} | {v['int8_ms_1t']:.2f} | {v['float_ms_2t']:.2f} | "
                 f"{v['int8_ms_2t']:.2f} | {v['int8_ms_1t'] / v['float_ms_1t']:.2f} | "
                 f"{v['float_bytes'] / 1024:.0f} | {v['int8_bytes'] / 1024:.0f} |"
+            )
+    elif args.cmd == "trainspeed":
+        res = trainspeed(args.variants.split(","), args.batch, args.steps, args.threads)
+        print(f"| model | input | s/step (batch {args.batch}) | ms/image | min per 1000 images |")
+        print("|---|---|---|---|---|")
+        for k, v in res.items():
+            print(
+                f"| {k} | {v['input']} | {v['s_per_step']:.2f} | {v['ms_per_image']:.1f} | "
+                f"{v['ms_per_image'] / 60:.2f} |"
             )
     elif args.cmd == "complexity":
         res = complexity()

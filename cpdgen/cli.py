@@ -478,6 +478,9 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     for md in sorted(out.glob("eval_*.md")) + [out / "edgetpu_report.md"]:
         if md.is_file():
             print(md.read_text().split("\n## dn_int8")[0].rstrip() + "\n")
+    from .net.validate import baselines_markdown
+
+    print(baselines_markdown(res))
     print(f"run folder: {out} (checkpoints, float and int8 .tflite, run.json, Edge TPU report)")
     return EXIT_OK
 

@@ -42,6 +42,7 @@ def test_tiny_end_to_end(dataset, tmp_path, capsys):
     assert main(argv) == 0
     printed = capsys.readouterr().out
     assert "# Evaluation on `validation`" in printed and "| tflite_int8 |" in printed and str(out) in printed
+    assert "## Does it learn?" in printed and "| mean shape" in printed
     r = json.loads((out / "run.json").read_text())
     for f in ("run.json", "dn.weights.h5", "rn.weights.h5", "edgetpu_report.json", "edgetpu_report.md"):
         assert (out / f).is_file(), f

@@ -32,7 +32,7 @@ from .train import TrainConfig, train_detector, train_regressor
 
 log = logging.getLogger(__name__)
 
-__all__ = ["run_validate"]
+__all__ = ["run_validate", "baselines_markdown"]
 
 
 def _device(device: str) -> str:
@@ -221,3 +221,16 @@ def run_validate(
     (out / "run.json").write_text(json.dumps(meta, indent=1, default=str))
     meta["out_dir"] = str(out)
     return meta
+
+
+def baselines_markdown(meta: dict[str, Any]) -> str:
+    """Does the pipeline learn? The trained RN against the two baselines, all on ground-truth ROIs of the
+    evaluation split (``meta``: run.json / run_validate's dict)."""
+    rows = [("untrained RN", meta["untrained_gt_roi"]["pose"]["spec2019"])]
+    if "mean_shape_gt_roi" in meta:
+        rows.append(("mean shape (learned nothing from the pixels)", meta["mean_shape_gt_roi"]["pose"]["spec2019"]))
+    for k, v in meta.get("evaluation", {}).items():
+        rows.append((f"trained, {k}", v["E_gt_roi"]))
+    L = [f"## Does it learn? (E on ground-truth ROIs, {meta['eval_split']})", "", "| RN | E |", "|---|---|"]
+    L += [f"| {name} | {e:.4f} |" for name, e in rows]
+    return "\n".join(L) + "\n"
