@@ -99,7 +99,7 @@ def ab(data: str, epochs: int, variant: str, size: int | None, batch: int, threa
 def trainspeed(variants: list[str], batch: int, steps: int, threads: int) -> dict:
     """Seconds per training step (Adam, MAE / CenterNet loss, batch ``batch``) after 2 warm-up steps, per model."""
     from cpdgen.net._tf import keras, set_threads, tf
-    from cpdgen.net.detector import build_detector, detector_loss
+    from cpdgen.net.detector import build_detector, detector_loss, detector_targets
     from cpdgen.net.efficientnet_lite import VARIANTS
     from cpdgen.net.regressor import build_regressor
     from cpdgen.net.train import mae
@@ -108,15 +108,19 @@ def trainspeed(variants: list[str], batch: int, steps: int, threads: int) -> dic
     t = tf()
     rng = np.random.default_rng(0)
     res = {}
-    models = {"dn": lambda: (build_detector(320), 320, detector_loss, 5)}
+    models = {"dn": lambda: (build_detector(320), 320, detector_loss)}
     for v in variants:
-        models[f"rn_{v}"] = lambda v=v: (build_regressor(v, 16, weights=None)[0], VARIANTS[v].input_size, mae, None)
+        models[f"rn_{v}"] = lambda v=v: (build_regressor(v, 16, weights=None)[0], VARIANTS[v].input_size, mae)
     for name, make in models.items():
-        m, s, loss_fn, ch = make()
+        m, s, loss_fn = make()
         opt = keras().optimizers.Adam(1e-3)
         x = t.constant(rng.uniform(-1, 1, (batch, s, s, 3)).astype(np.float32))
-        out_shape = m.output_shape[1:]
-        y = t.constant(rng.uniform(0, 1, (batch, *out_shape)).astype(np.float32))
+        if name == "dn":  # CenterNet targets of random boxes
+            c = rng.uniform(60, 260, (batch, 2))
+            w = rng.uniform(30, 120, (batch, 2))
+            y = t.constant(np.asarray(detector_targets(np.hstack([c - w / 2, c + w / 2]), s), np.float32))
+        else:
+            y = t.constant(rng.uniform(0, 1, (batch, *m.output_shape[1:])).astype(np.float32))
 
         @t.function
         def step(x, y, m=m, opt=opt, loss_fn=loss_fn):
