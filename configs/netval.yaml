@@ -5,7 +5,7 @@
 schema_version: 1
 name: netval
 dataset:
-  frames: 4000
+  frames: 3200
   seed: 2024
   splits: {train: 0.8, validation: 0.1, test: 0.1}
 camera:

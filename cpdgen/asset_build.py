@@ -229,9 +229,11 @@ def build_cosmo_parts() -> dict[str, Any]:
     """COSMO-SkyMed-like satellite: ``{part: trimesh.Trimesh}`` (body frame, metres, hinge angle 0).
 
     body: box x in [-0.9, 0.9], y in [-0.75, 0.75], z in [-1.5, 1.5] plus a star-tracker stub (-x face) and a
-    thruster stub (-z face), both away from the corners; sar_antenna: plate x in [0.9, 1.05], y in [-0.7, 0.7],
-    z in [-2.85, 2.85]; panel_pos_y / panel_neg_y: a boom (radius 1.8 cm, on the hinge axis) from the body side
-    (|y| = 0.75) into a 4 cm plate |y| in [1.05, 4.05], z in [-0.7, 0.7], x in [-0.02, 0.02] whose x grid has a
+    thruster stub (-z face), both away from the corners, and an X-band antenna (a 1 m boom off the -x face at
+    (y, z) = (0.4, 1.0) ending in a 0.9 m disc) that breaks the half-turn symmetry about x; sar_antenna: plate
+    x in [0.9, 1.05], y in [-0.7, 0.7], z in [-2.85, 2.85]; panel_pos_y / panel_neg_y: a boom (radius 1.8 cm, on
+    the hinge axis) from the body side (|y| = 0.75) into a 4 cm plate |y| in [1.05, 4.05], z in [-0.7, 0.7],
+    x in [-0.02, 0.02] whose x grid has a
     vertex line at x = 0, so the tip keypoints (0, +-4.05, +-0.7) are vertices.
     """
     body = _Geom.concat(
@@ -239,6 +241,11 @@ def build_cosmo_parts() -> dict[str, Any]:
             _box((-0.9, -0.75, -1.5), (0.9, 0.75, 1.5), uv_scale=(MLI_TILE_M, MLI_TILE_M)),
             _cylinder(np.array([-0.89, 0.45, 1.1]), np.array([-1.02, 0.45, 1.1]), 0.06, uv_scale=MLI_TILE_M),
             _cylinder(np.array([0.3, 0.3, -1.49]), np.array([0.3, 0.3, -1.6]), 0.05, uv_scale=MLI_TILE_M),
+            # X-band downlink antenna: a boom off the -x face near the +y/+z edge and a dish-like disc at its end.
+            # Without it the target is symmetric under a half turn about x ((x, y, z) -> (x, -y, -z) maps body,
+            # SAR antenna and the two wings onto each other), so its pose is ambiguous in a single image.
+            _cylinder(np.array([-0.89, 0.4, 1.0]), np.array([-1.9, 0.4, 1.0]), 0.05, uv_scale=MLI_TILE_M),
+            _cylinder(np.array([-1.9, 0.4, 1.0]), np.array([-1.96, 0.4, 1.0]), 0.45, sections=24, uv_scale=MLI_TILE_M),
         ]
     )
     sar = _box((0.9, -0.7, -2.85), (1.05, 0.7, 2.85), uv_scale=(1.0, 1.0))

@@ -106,10 +106,17 @@ def test_parts_are_closed_with_outward_normals_and_uvs(name):
 
 def test_cosmo_geometry_extents():
     meshes = load_part_meshes(load_asset("cosmo"))
-    box = meshes["body"].vertices
-    # The box itself (the stubs stick out of the -x and -z faces only).
+    v = meshes["body"].vertices
+    # The box itself (the stubs and the X-band antenna stick out of the -x and -z faces only).
+    box = v[v[:, 0] >= -0.9 - 1e-9]
     assert np.allclose(box[:, 1].min(), -0.75) and np.allclose(box[:, 1].max(), 0.75)
     assert np.allclose(box[:, 0].max(), 0.9) and np.allclose(box[:, 2].max(), 1.5)
+    # the X-band antenna's disc (radius 0.45 m about (y, z) = (0.4, 1.0), x in [-1.96, -1.9]): off both the y = 0
+    # and z = 0 planes, so no half turn about x maps the target onto itself
+    disc = v[v[:, 0] < -1.89]
+    assert np.allclose(disc[:, 0].min(), -1.96) and np.allclose(
+        np.hypot(disc[:, 1] - 0.4, disc[:, 2] - 1.0).max(), 0.45
+    )
     sar = meshes["sar_antenna"].bounds
     assert np.allclose(sar, [[0.9, -0.7, -2.85], [1.05, 0.7, 2.85]], atol=1e-6)
     assert np.allclose(meshes["panel_pos_y"].bounds, [[-0.02, 0.75, -0.7], [0.02, 4.05, 0.7]], atol=1e-6)
@@ -216,7 +223,7 @@ def test_loader_returns_independent_copies():
     a = load_part_meshes(asset)
     a["body"].vertices += 1.0
     b = load_part_meshes(asset)
-    assert np.allclose(b["body"].vertices.max(axis=0), [0.9, 0.75, 1.5])
+    assert np.allclose(b["body"].vertices.max(axis=0), [0.9, 0.85, 1.5])  # y: the X-band disc
 
 
 # ---------------------------------------------------------------------------------------------------------------

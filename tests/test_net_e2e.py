@@ -50,6 +50,7 @@ def test_tiny_end_to_end(dataset, tmp_path, capsys):
         assert (out / f"{f}.tflite").is_file()
     assert r["rn_history"]["epochs_run"] == 1 and r["dn_history"]["epochs_run"] == 1
     assert r["eval_split"] == r["monitor_split"] == "validation"  # no test split here
+    assert r["symmetry"]["found"] == [] and r["symmetry"]["tol_m"] > 0  # the shipped cosmo has no symmetry
     for base in ("untrained_gt_roi", "mean_shape_gt_roi"):  # the baselines a trained RN is compared with
         assert r[base]["n"] == r["eval_images"] and "spec2019" in r[base]["pose"], base
     # Edge TPU readiness: everything maps except the float boundary

@@ -3,11 +3,15 @@
 from __future__ import annotations
 
 import os
+import sys
 from typing import Any
 
 
 def tf() -> Any:
     """The ``tensorflow`` module, imported on first use with the legacy Keras and quiet C++ logs."""
+    loaded = sys.modules.get("tensorflow")
+    if loaded is not None:  # also keeps AutoGraph (losses call this inside tf.function) away from os.environ
+        return loaded
     os.environ.setdefault("TF_USE_LEGACY_KERAS", "1")
     os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "2")
     import tensorflow

@@ -1,12 +1,13 @@
 """``cpdgen validate``: train the reference pipeline on a generated dataset, export it, check it, score it.
 
 Steps (all results in ``out_dir``): load the train split and the evaluation split ('test' if present, else
-'validation'); score two baselines on ground-truth ROIs: the untrained RN, and the *mean shape* (every crop gets
-the training set's mean normalised keypoints: what a regressor that learned nothing from the pixels would output);
-train the DN and the RN; save their weights; export both to float and full-integer int8 TFLite (representative
-set drawn from the training images); run the Edge TPU readiness check on the int8 files; evaluate Keras float,
-TFLite float and TFLite int8 through the same host pipeline. Writes ``run.json``, ``dn.weights.h5``,
-``rn.weights.h5``, ``{dn,rn}_{float,int8}.tflite``, ``edgetpu_report.{json,md}``, ``eval_<split>.{json,md}``.
+'validation'); check the target for rotational symmetries (:func:`check_symmetry`); score two baselines on
+ground-truth ROIs: the untrained RN, and the *mean shape* (every crop gets the training set's mean normalised
+keypoints: what a regressor that learned nothing from the pixels would output); train the DN and the RN; save
+their weights; export both to float and full-integer int8 TFLite (representative set drawn from the training
+images); run the Edge TPU readiness check on the int8 files; evaluate Keras float, TFLite float and TFLite int8
+through the same host pipeline. Writes ``run.json``, ``dn.weights.h5``, ``rn.weights.h5``,
+``{dn,rn}_{float,int8}.tflite``, ``edgetpu_report.{json,md}``, ``eval_<split>.{json,md}``.
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ from .train import TrainConfig, train_detector, train_regressor
 
 log = logging.getLogger(__name__)
 
-__all__ = ["run_validate", "baselines_markdown"]
+__all__ = ["run_validate", "baselines_markdown", "check_symmetry"]
 
 
 def _device(device: str) -> str:
@@ -119,6 +120,7 @@ def run_validate(
     rsz = int(rn_input_size or VARIANTS[model].input_size)
     log.info("%s: %d train, %d %s images, K=%d; RN %s at %d px", root, len(train), len(evald), ev_split, K, model, rsz)
 
+    symmetry = check_symmetry(info)
     rn, rn_info = build_regressor(model, K, rsz, weights="imagenet" if pretrained else None)
     dn = build_detector(dn_input_size)
     untrained = evaluate_rn_on_gt(evald, info, keras_fn(rn), rsz, enlarge)
@@ -202,6 +204,7 @@ def run_validate(
         "edgetpu": etpu,
         "untrained_gt_roi": untrained,
         "mean_shape_gt_roi": mean_shape,
+        "symmetry": symmetry,
     }
     (out / "run.json").write_text(json.dumps(meta, indent=1, default=str))
     ev = run_evaluate(root, out, ev_split, backends=backends, threads=threads or 1, limit=eval_limit)
@@ -223,6 +226,34 @@ def run_validate(
     return meta
 
 
+#: A target difference smaller than this many pixels at the farthest range counts as invisible (symmetry check).
+SYMMETRY_PX = 3.0
+
+
+def check_symmetry(info: Any, px: float = SYMMETRY_PX) -> dict[str, Any]:
+    """Rotational symmetries of the dataset's target at the scale of ``px`` pixels at the farthest range
+    (:mod:`cpdgen.symmetry`); logs a warning naming the rotation and the keypoints it swaps when there is one."""
+    from cpdgen.symmetry import asset_symmetries, pixels_to_metres
+
+    dist = float(info.cfg.pose.distance.max_m)
+    tol = pixels_to_metres(px, dist, info.camera.fx)
+    found, every = asset_symmetries(info.asset, tol)
+    names = info.keypoint_names
+    for sym in found:
+        log.warning(
+            "target %r is symmetric under a %s (surfaces within %.3f m, < %.1f px at %.0f m): its pose is ambiguous "
+            "in one image and a keypoint regressor learns the mean of the two layouts; swapped keypoints: %s. "
+            "Break the symmetry in the asset (an appendage off the rotation axis) before trusting this run",
+            info.asset.name,
+            sym.name,
+            sym.hausdorff_m,
+            px,
+            dist,
+            ", ".join(f"{names[i]}<->{names[j]}" for i, j in sym.keypoint_swaps) or "none",
+        )
+    return {"tol_m": tol, "tol_px": px, "distance_m": dist, "found": [x.to_dict() for x in found], "candidates": every}
+
+
 def baselines_markdown(meta: dict[str, Any]) -> str:
     """Does the pipeline learn? The trained RN against the two baselines, all on ground-truth ROIs of the
     evaluation split (``meta``: run.json / run_validate's dict)."""
@@ -233,4 +264,6 @@ def baselines_markdown(meta: dict[str, Any]) -> str:
         rows.append((f"trained, {k}", v["E_gt_roi"]))
     L = [f"## Does it learn? (E on ground-truth ROIs, {meta['eval_split']})", "", "| RN | E |", "|---|---|"]
     L += [f"| {name} | {e:.4f} |" for name, e in rows]
+    for sym in (meta.get("symmetry") or {}).get("found", []):
+        L += ["", f"WARNING: the target is symmetric under a {sym['name']} (pose ambiguous in one image)."]
     return "\n".join(L) + "\n"
