@@ -5,6 +5,7 @@
     python benchmarks/bench_net.py ab DATA [--epochs N] [--out F.json]   # ImageNet init vs scratch, same data
     python benchmarks/bench_net.py run RUN_DIR                   # accuracy / training-time tables of a validate run
     python benchmarks/bench_net.py trainspeed [--variants ...]   # training seconds per image (DN, lite0..lite4)
+    python benchmarks/bench_net.py delegates RUN_DIR             # trained files' latency with / without XNNPACK
 
 Results are printed as Markdown (with the machine) and optionally written as JSON; docs/network.md quotes them.
 """
@@ -140,6 +141,33 @@ def trainspeed(variants: list[str], batch: int, steps: int, threads: int) -> dic
     return res
 
 
+def delegates(run_dir: str, repeats: int = 50) -> dict:
+    """Median invoke time of a run's four .tflite files, LiteRT's default resolver (XNNPACK) vs without default
+    delegates, 1 and 2 threads (random input, 5 warm-up invokes)."""
+    from ai_edge_litert.interpreter import Interpreter, OpResolverType
+
+    res: dict = {}
+    for name in ("dn_float", "dn_int8", "rn_float", "rn_int8"):
+        for resolver in ("xnnpack", "no_delegates"):
+            kw = {}
+            if resolver == "no_delegates":
+                kw["experimental_op_resolver_type"] = OpResolverType.BUILTIN_WITHOUT_DEFAULT_DELEGATES
+            for th in (1, 2):
+                it = Interpreter(model_path=str(Path(run_dir) / f"{name}.tflite"), num_threads=th, **kw)
+                it.allocate_tensors()
+                d = it.get_input_details()[0]
+                v = np.random.default_rng(0).uniform(-1, 1, d["shape"]).astype(np.float32)
+                ts = []
+                for k in range(5 + repeats):
+                    t0 = time.perf_counter()
+                    it.set_tensor(d["index"], v)
+                    it.invoke()
+                    if k >= 5:
+                        ts.append(time.perf_counter() - t0)
+                res[f"{name} {resolver} {th}t"] = 1e3 * float(np.median(ts))
+    return res
+
+
 def run_tables(run_dir: str) -> str:
     r = json.loads((Path(run_dir) / "run.json").read_text())
     ev = r.get("evaluation", {})
@@ -194,6 +222,9 @@ def main() -> None:
     b.add_argument("--out")
     r = sub.add_parser("run")
     r.add_argument("run_dir")
+    dl = sub.add_parser("delegates")
+    dl.add_argument("run_dir")
+    dl.add_argument("--out")
     ts = sub.add_parser("trainspeed")
     ts.add_argument("--variants", default="lite0,lite1,lite2,lite3,lite4")
     ts.add_argument("--batch", type=int, default=16)
@@ -217,6 +248,12 @@ def main() -> None:
                 f"{v['int8_ms_2t']:.2f} | {v['int8_ms_1t'] / v['float_ms_1t']:.2f} | "
                 f"{v['float_bytes'] / 1024:.0f} | {v['int8_bytes'] / 1024:.0f} |"
             )
+    elif args.cmd == "delegates":
+        res = delegates(args.run_dir)
+        print("| file, resolver, threads | ms |")
+        print("|---|---|")
+        for k, v in res.items():
+            print(f"| {k} | {v:.2f} |")
     elif args.cmd == "trainspeed":
         res = trainspeed(args.variants.split(","), args.batch, args.steps, args.threads)
         print(f"| model | input | s/step (batch {args.batch}) | ms/image | min per 1000 images |")

@@ -34,14 +34,21 @@ class PoseErrors:
         return np.degrees(self.e_q_rad)
 
     def summary(self) -> dict[str, float]:
-        """Mean +- std of the paper's tables: e_q in degrees, e_t in metres, and both SPEC scores."""
+        """Mean +- std of the paper's tables: e_q in degrees, e_t in metres, and both SPEC scores; plus medians
+        (``spec2019_median``: of the per-image score e_q + e_t/|t|; ``e_q_deg_median``, ``e_t_m_median``) and the
+        fraction of images with e_q below 10 degrees (``e_q_below_10deg``), which outliers do not dominate."""
+        per_image = self.e_q_rad + self.e_t_norm
         return {
-            "spec2019": float(np.mean(self.e_q_rad + self.e_t_norm)),
+            "spec2019": float(np.mean(per_image)),
             "spec2021": spec_score(self, "spec2021"),
             "e_q_deg_mean": float(np.mean(self.e_q_deg)),
             "e_q_deg_std": float(np.std(self.e_q_deg)),
             "e_t_m_mean": float(np.mean(self.e_t_m)),
             "e_t_m_std": float(np.std(self.e_t_m)),
+            "spec2019_median": float(np.median(per_image)),
+            "e_q_deg_median": float(np.median(self.e_q_deg)),
+            "e_t_m_median": float(np.median(self.e_t_m)),
+            "e_q_below_10deg": float(np.mean(self.e_q_deg < 10.0)),
             "n": int(self.e_q_rad.size),
         }
 

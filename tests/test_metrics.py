@@ -41,5 +41,12 @@ def test_mean_over_images_and_summary():
     assert spec_score(e, "spec2019") == pytest.approx(0.05)
     s = e.summary()
     assert s["e_t_m_mean"] == pytest.approx(0.5) and s["e_t_m_std"] == pytest.approx(0.5) and s["n"] == 2
+    assert s["e_t_m_median"] == pytest.approx(0.5) and s["spec2019_median"] == pytest.approx(0.05)
+    assert s["e_q_deg_median"] == 0.0 and s["e_q_below_10deg"] == 1.0
+    h = np.radians(20.0 / 2)  # one image 20 deg off, one exact: half of them below 10 deg
+    s = pose_errors(
+        [[np.cos(h), np.sin(h), 0, 0], [1, 0, 0, 0]], [[0, 0, 10]] * 2, [[1, 0, 0, 0]] * 2, [[0, 0, 10]] * 2
+    )
+    assert s.summary()["e_q_below_10deg"] == 0.5 and s.summary()["e_q_deg_median"] == pytest.approx(10.0)
     with pytest.raises(ValueError):
         spec_score(e, "spec2030")

@@ -188,6 +188,20 @@ def tables_markdown(res: dict[str, Any]) -> str:
             f"| {k} | {_fmt(p['pose'])} | {p['keypoint_px']['mean']:.2f} | {lat['dn']:.1f} | {lat['rn']:.1f} | "
             f"{lat['pnp']:.1f} | {lat['total']:.1f} | {p['fps']:.1f} |"
         )
+    L += [
+        "",
+        "Medians (means are dominated by a few outliers):",
+        "",
+        "| backend | E median | e_q median [deg] | e_t median [m] | e_q < 10 deg | kp err median [px] |",
+        "|---|---|---|---|---|---|",
+    ]
+    for k, r in b.items():
+        q = r["pipeline"]["pose"]
+        L.append(
+            f"| {k} | {q.get('spec2019_median', float('nan')):.4f} | {q.get('e_q_deg_median', float('nan')):.2f} | "
+            f"{q.get('e_t_m_median', float('nan')):.3f} | {100 * q.get('e_q_below_10deg', float('nan')):.1f} % | "
+            f"{r['pipeline']['keypoint_px']['median']:.2f} |"
+        )
     L += ["", "## Variants of the pose stage", "", "| backend | case | E | SPEC2021 | e_q [deg] | e_t [m] |"]
     L += ["|---|---|---|---|---|---|"]
     for k, r in b.items():
