@@ -69,7 +69,9 @@ def complexity(n_keypoints: int = 16) -> dict:
     return out
 
 
-def ab(data: str, epochs: int, variant: str, size: int | None, batch: int, threads: int) -> dict:
+def ab(
+    data: str, epochs: int, variant: str, size: int | None, batch: int, threads: int, train_limit: int | None = None
+) -> dict:
     """Same data, schedule, seed: RN from ImageNet weights vs from scratch, scored on ground-truth ROIs."""
     from cpdgen.net._tf import keras, set_threads
     from cpdgen.net.data import load_dataset_info, load_split
@@ -79,7 +81,7 @@ def ab(data: str, epochs: int, variant: str, size: int | None, batch: int, threa
 
     set_threads(threads)
     info = load_dataset_info(data)
-    tr, va = load_split(info, "train"), load_split(info, "validation")
+    tr, va = load_split(info, "train", train_limit), load_split(info, "validation")
     res = {"epochs": epochs, "variant": variant, "train": len(tr), "val": len(va)}
     for arm, w in (("imagenet", "imagenet"), ("scratch", None)):
         keras().utils.set_random_seed(0)
@@ -219,6 +221,7 @@ def main() -> None:
     b.add_argument("--size", type=int)
     b.add_argument("--batch", type=int, default=16)
     b.add_argument("--threads", type=int, default=2)
+    b.add_argument("--train-limit", type=int, help="use the first N training images")
     b.add_argument("--out")
     r = sub.add_parser("run")
     r.add_argument("run_dir")
@@ -275,7 +278,7 @@ def main() -> None:
                 f"{PAPER_PARAMS_M.get(k, '')} |"
             )
     else:
-        res = ab(args.data, args.epochs, args.variant, args.size, args.batch, args.threads)
+        res = ab(args.data, args.epochs, args.variant, args.size, args.batch, args.threads, args.train_limit)
         print(f"A/B {res['variant']}, {res['epochs']} epochs, {res['train']} train / {res['val']} val images")
         print("| init | final train loss | final val MAE | E (GT ROI) | kp err px | minutes |")
         print("|---|---|---|---|---|---|")
