@@ -32,17 +32,6 @@ sys.path.insert(0, str(ROOT))
 R_EARTH = 6371e3
 
 
-def rss_mb() -> float:
-    import ctypes
-
-    try:
-        ctypes.CDLL("libc.so.6").malloc_trim(0)
-    except OSError:
-        pass
-    with open("/proc/self/statm") as f:
-        return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
-
-
 def specs(n: int, width: int, height: int, seed: int = 0, earth: bool = True):
     """Random frames like the sampler's: SPEED-like camera scaled to width, 36-70 m, Earth 620 km below."""
     from scipy.spatial.transform import Rotation
@@ -163,12 +152,14 @@ def section_e(quick: bool) -> dict:
 
 
 def section_b(quick: bool) -> dict:
+    from cpdgen.pipeline import resident_mib
+
     be, _ = backend(samples=4, quality="standard")
     frames = specs(60 if quick else 220, 64, 40, seed=2)
     rss = []
     for s in frames:
         be.render(s)
-        rss.append(rss_mb())
+        rss.append(resident_mib(trim=True))
     be.close()
     r = np.array(rss)
     return {

@@ -88,7 +88,19 @@ def _now() -> str:
     return _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
 
 
-def _rss_mib() -> float:
+def resident_mib(trim: bool = False) -> float:
+    """Resident set size of this process, MiB (Linux ``/proc/self/statm``; NaN elsewhere).
+
+    ``trim``: first return freed heap to the OS (glibc ``malloc_trim``), which removes allocator noise from memory
+    growth measurements; it costs a heap walk, so the per-frame log does not use it.
+    """
+    if trim:
+        import ctypes
+
+        try:
+            ctypes.CDLL("libc.so.6").malloc_trim(0)
+        except OSError:
+            pass
     try:
         with open("/proc/self/statm") as f:
             return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
@@ -271,7 +283,7 @@ class ShardRenderer:
                     report.failed[k] = f"{type(exc).__name__}: {exc}"
                     man["frames"][str(k)] = {"status": "failed", "error": report.failed[k]}
                 self._write_manifest(man)
-                report.rss_mib.append(_rss_mib())
+                report.rss_mib.append(resident_mib())
                 bar.update(1)
                 _maybe_inject_kill(len(report.rendered))
             bar.close()

@@ -20,6 +20,7 @@ from cpdgen.backends import BackendUnavailable, create_backend
 from cpdgen.backends.distort import distort_image, distortion_maps, has_distortion, pinhole_canvas
 from cpdgen.config import RenderConfig
 from cpdgen.frame import EARTH_PART, EarthSpec
+from cpdgen.pipeline import resident_mib
 from cpdgen.scenes import load_scene
 from cpdgen.sun import blackbody_rgb
 
@@ -35,18 +36,6 @@ def analytic_tracking_angle(a, n0, s):
     a, n0, s = (np.asarray(x, dtype=np.float64) for x in (a, n0, s))
     sp = s - (s @ a) * a
     return math.atan2(np.cross(n0, sp) @ a, n0 @ sp)
-
-
-def rss_mb() -> float:
-    """Resident set size, MiB, after returning freed heap to the OS (malloc_trim: less allocator noise)."""
-    import ctypes
-
-    try:
-        ctypes.CDLL("libc.so.6").malloc_trim(0)
-    except OSError:
-        pass
-    with open("/proc/self/statm") as f:
-        return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
 
 
 # ------------------------------------------------------------------------------------------- no bpy needed
@@ -354,7 +343,7 @@ class TestCosmo:
         rss = []
         for i in range(5, 35):
             cosmo_backend.render(frame(i))
-            rss.append(rss_mb())
+            rss.append(resident_mib(trim=True))
         grown = float(np.median(rss[-8:]) - np.median(rss[:8]))
         assert grown < 10.0, f"RSS grew by {grown:.1f} MB over 30 frames: {np.round(rss)}"
         assert max(rss) - rss[0] < 60.0

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import importlib.util
 import math
-import os
 import subprocess
 import sys
 
@@ -342,15 +341,7 @@ class TestCosmo:
         assert all(0.8 < x / lambert < 1.3 for x in k), (k, lambert)
 
     def test_memory_does_not_grow(self, cosmo_backend):
-        import ctypes
-
-        def rss_mb():
-            try:
-                ctypes.CDLL("libc.so.6").malloc_trim(0)
-            except OSError:
-                pass
-            with open("/proc/self/statm") as f:
-                return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+        from cpdgen.pipeline import resident_mib
 
         earth = EarthSpec(np.array([0.0, 3e6, R_EARTH + 700e3]), np.eye(3), R_EARTH, 0.0, True)
         rng = np.random.default_rng(0)
@@ -372,7 +363,7 @@ class TestCosmo:
         rss = []
         for i in range(5, 30):
             cosmo_backend.render(frame(i))
-            rss.append(rss_mb())
+            rss.append(resident_mib(trim=True))
         grown = float(np.median(rss[-6:]) - np.median(rss[:6]))
         assert grown < 10.0, f"RSS grew by {grown:.1f} MB over 25 frames: {np.round(rss)}"
 
